@@ -1,0 +1,1 @@
+//! 6DOF plant: to be written.
