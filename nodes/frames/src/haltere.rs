@@ -122,7 +122,11 @@ impl HalterePairFrames {
         let (s, c) = self.alpha.sin_cos();
         let [b1, b3] = right;
         let [c1, c3] = left;
-        Vector3::new(-(b3 + c3) / (2.0 * s), (b3 - c3) / (2.0 * c), -(b1 + c1) / 2.0)
+        Vector3::new(
+            -(b3 + c3) / (2.0 * s),
+            (b3 - c3) / (2.0 * c),
+            -(b1 + c1) / 2.0,
+        )
     }
 }
 

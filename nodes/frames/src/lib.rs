@@ -126,7 +126,9 @@ impl std::str::FromStr for Side {
         match s {
             "right" | "r" | "b" => Ok(Side::Right),
             "left" | "l" | "c" => Ok(Side::Left),
-            other => Err(format!("unknown side '{other}', expected 'right' or 'left'")),
+            other => Err(format!(
+                "unknown side '{other}', expected 'right' or 'left'"
+            )),
         }
     }
 }

@@ -1,0 +1,130 @@
+//! Decoupling error maps, §3.3.5 (Figs. 3-9 to 3-11).
+//!
+//! For each body rate W = (roll, pitch, yaw) on a pitch × yaw grid at fixed
+//! roll (FRD, rad/s): transform into both haltere frames (3-8), integrate the
+//! chosen model, take the averaged mid-stroke magnitude and slope of each
+//! haltere, decode (Ω1, Ω3) with the linear-model calibration, combine them
+//! bilaterally with (3-9)–(3-11), and record the error Ŵ − W.
+
+use crate::midstroke::{pair_features, AveragingWindow, MidstrokeCalibration};
+use crate::params::{HaltereParams, ParamError};
+use haltere_frames::BodyFrd;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// What to map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorMapSpec {
+    pub params: HaltereParams,
+    pub window: AveragingWindow,
+    /// Fixed roll rate W1, rad/s.
+    pub roll: f64,
+    /// Pitch (W2) and yaw (W3) both span [−max_rate, max_rate], rad/s.
+    pub max_rate: f64,
+    /// Grid points per axis (41 in the dissertation).
+    pub points: usize,
+}
+
+impl Default for ErrorMapSpec {
+    fn default() -> Self {
+        Self {
+            params: HaltereParams::default(),
+            window: AveragingWindow::default(),
+            roll: 0.0,
+            max_rate: 20.0,
+            points: 41,
+        }
+    }
+}
+
+impl ErrorMapSpec {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.params.validate()?;
+        self.window.validate()?;
+        if !self.roll.is_finite() {
+            return Err(ParamError::new(
+                "roll",
+                format!("must be finite, got {}", self.roll),
+            ));
+        }
+        if !(self.max_rate.is_finite() && self.max_rate > 0.0) {
+            return Err(ParamError::new(
+                "max_rate",
+                format!("must be finite and > 0, got {}", self.max_rate),
+            ));
+        }
+        if self.points < 2 {
+            return Err(ParamError::new(
+                "points",
+                format!("must be at least 2, got {}", self.points),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Grid coordinate i of `points`, rad/s.
+    pub fn axis(&self) -> Vec<f64> {
+        let n = self.points;
+        (0..n)
+            .map(|i| -self.max_rate + 2.0 * self.max_rate * i as f64 / (n - 1) as f64)
+            .collect()
+    }
+}
+
+/// Per-axis statistic in rad/s.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct AxisErrors {
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+}
+
+/// The result: `error[axis][iy * points + ip]`, axis 0 roll, 1 pitch, 2 yaw;
+/// pitch varies along `ip`, yaw along `iy`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ErrorMap {
+    pub spec: ErrorMapSpec,
+    pub calibration: MidstrokeCalibration,
+    pub pitch: Vec<f64>,
+    pub yaw: Vec<f64>,
+    pub error: [Vec<f64>; 3],
+    pub max_abs_error: AxisErrors,
+    pub rms_abs_error: AxisErrors,
+}
+
+/// Compute the map in parallel; `progress` is called once per finished case.
+pub fn compute(spec: &ErrorMapSpec, progress: impl Fn() + Sync) -> Result<ErrorMap, ParamError> {
+    spec.validate()?;
+    let calibration = MidstrokeCalibration::from_linear_model(&spec.params, &spec.window)?;
+    let axis = spec.axis();
+    let n = spec.points;
+    let frames = haltere_frames::haltere::HalterePairFrames::new(spec.params.setback_alpha);
+    let errors: Vec<[f64; 3]> = (0..n * n)
+        .into_par_iter()
+        .map(|idx| {
+            let (iy, ip) = (idx / n, idx % n);
+            let w = BodyFrd::new(spec.roll, axis[ip], axis[iy]);
+            let [right, left] = pair_features(&spec.params, &w, &spec.window)?;
+            let estimate =
+                frames.body_from_in_plane(calibration.decode(&right), calibration.decode(&left));
+            progress();
+            let e = estimate - w;
+            Ok([e.x, e.y, e.z])
+        })
+        .collect::<Result<_, ParamError>>()?;
+    let error = [0, 1, 2].map(|a| errors.iter().map(|e| e[a]).collect::<Vec<_>>());
+    let stat = |f: fn(&[f64]) -> f64| AxisErrors {
+        roll: f(&error[0]),
+        pitch: f(&error[1]),
+        yaw: f(&error[2]),
+    };
+    Ok(ErrorMap {
+        spec: *spec,
+        calibration,
+        pitch: axis.clone(),
+        yaw: axis,
+        max_abs_error: stat(|v| v.iter().fold(0.0, |m, x| m.max(x.abs()))),
+        rms_abs_error: stat(|v| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()),
+        error,
+    })
+}
