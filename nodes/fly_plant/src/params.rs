@@ -1,0 +1,309 @@
+//! Species parameters (dissertation Table 5-1) and their validation.
+//!
+//! All fields are SI: kg, kg·m², m/s, m/s², rad, rad/s, rad/s², s. The preset
+//! files in `launch_configs/species/` hold the same SI numbers, with the
+//! dissertation's own units (mg, deg/s, g) quoted in comments.
+
+use std::path::Path;
+
+use nalgebra::{Matrix3, SymmetricEigen};
+use serde::{Deserialize, Serialize};
+
+/// Standard gravity, m/s² (used as the default `g` of (5-1) and to turn the
+/// accelerations of Table 5-1, given in g, into m/s²).
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// A parameter that failed validation or could not be read. Every variant
+/// names the offending field with its path, e.g. `inertia.ixx`.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    /// A value is NaN or ±∞.
+    #[error("{field}: value {value} is not finite")]
+    NonFinite { field: String, value: f64 },
+    /// A value that must be strictly positive is not.
+    #[error("{field}: must be > 0, got {value}")]
+    NotPositive { field: String, value: f64 },
+    /// A value that must be non-negative is negative.
+    #[error("{field}: must be >= 0, got {value}")]
+    Negative { field: String, value: f64 },
+    /// A value lies outside its admissible range.
+    #[error("{field}: {value} is outside [{min}, {max}]")]
+    OutOfRange {
+        field: String,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    /// The inertia tensor (B-6) is not a physical rigid-body inertia.
+    #[error("{field}: {reason}")]
+    Inertia { field: String, reason: String },
+    /// The YAML text could not be parsed into the typed struct.
+    #[error("cannot parse species YAML: {0}")]
+    Yaml(#[from] serde_norway::Error),
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Checks that `value` is finite and `> 0`.
+pub(crate) fn check_positive(field: &str, value: f64) -> Result<(), ParamError> {
+    check_finite(field, value)?;
+    if value > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::NotPositive {
+            field: field.to_owned(),
+            value,
+        })
+    }
+}
+
+/// Checks that `value` is finite and `>= 0`.
+pub(crate) fn check_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
+    check_finite(field, value)?;
+    if value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::Negative {
+            field: field.to_owned(),
+            value,
+        })
+    }
+}
+
+/// Checks that `value` is finite.
+pub(crate) fn check_finite(field: &str, value: f64) -> Result<(), ParamError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(ParamError::NonFinite {
+            field: field.to_owned(),
+            value,
+        })
+    }
+}
+
+/// Rigid-body inertia about the centre of mass, body frame FRD, kg·m².
+///
+/// The products of inertia follow the sign convention of App. B, (B-6):
+/// ```text
+///        [  Ixx  −Ixy  −Ixz ]
+///  I_b = [ −Ixy   Iyy  −Iyz ]
+///        [ −Ixz  −Iyz   Izz ]
+/// ```
+/// Table 5-1 gives only the principal moments (roll `Ixx`, pitch `Iyy`, yaw
+/// `Izz`); the products default to zero.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inertia {
+    /// Roll moment of inertia about x1 (forward), kg·m².
+    pub ixx: f64,
+    /// Pitch moment of inertia about x2 (right), kg·m².
+    pub iyy: f64,
+    /// Yaw moment of inertia about x3 (down), kg·m².
+    pub izz: f64,
+    /// Product of inertia `Ixy = ∫ x y dm`, kg·m² (enters (B-6) as −Ixy).
+    #[serde(default)]
+    pub ixy: f64,
+    /// Product of inertia `Ixz = ∫ x z dm`, kg·m² (enters (B-6) as −Ixz).
+    #[serde(default)]
+    pub ixz: f64,
+    /// Product of inertia `Iyz = ∫ y z dm`, kg·m² (enters (B-6) as −Iyz).
+    #[serde(default)]
+    pub iyz: f64,
+}
+
+impl Inertia {
+    /// Principal-axis inertia (no products), kg·m².
+    pub fn diagonal(ixx: f64, iyy: f64, izz: f64) -> Self {
+        Self {
+            ixx,
+            iyy,
+            izz,
+            ixy: 0.0,
+            ixz: 0.0,
+            iyz: 0.0,
+        }
+    }
+
+    /// The matrix `I_b` of (B-6), body frame FRD, kg·m².
+    pub fn matrix(&self) -> Matrix3<f64> {
+        Matrix3::new(
+            self.ixx, -self.ixy, -self.ixz, //
+            -self.ixy, self.iyy, -self.iyz, //
+            -self.ixz, -self.iyz, self.izz,
+        )
+    }
+
+    /// Validates the tensor; `prefix` is the field path used in errors
+    /// (e.g. `"inertia"`).
+    ///
+    /// Requires: every entry finite, `Ixx, Iyy, Izz > 0`, the matrix positive
+    /// definite, and its principal moments satisfying the triangle inequality
+    /// `λ_i ≤ λ_j + λ_k` that every real mass distribution obeys.
+    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+        check_positive(&format!("{prefix}.ixx"), self.ixx)?;
+        check_positive(&format!("{prefix}.iyy"), self.iyy)?;
+        check_positive(&format!("{prefix}.izz"), self.izz)?;
+        check_finite(&format!("{prefix}.ixy"), self.ixy)?;
+        check_finite(&format!("{prefix}.ixz"), self.ixz)?;
+        check_finite(&format!("{prefix}.iyz"), self.iyz)?;
+        let eig = SymmetricEigen::new(self.matrix()).eigenvalues;
+        let mut l = [eig[0], eig[1], eig[2]];
+        l.sort_by(f64::total_cmp);
+        if l[0] <= 0.0 {
+            return Err(ParamError::Inertia {
+                field: prefix.to_owned(),
+                reason: format!(
+                    "matrix (B-6) is not positive definite (principal moments {:.4e}, {:.4e}, {:.4e} kg·m²)",
+                    l[0], l[1], l[2]
+                ),
+            });
+        }
+        // Largest principal moment may not exceed the sum of the other two
+        // (relative slack for rounding of the given numbers).
+        if l[2] > (l[0] + l[1]) * (1.0 + 1e-9) {
+            return Err(ParamError::Inertia {
+                field: prefix.to_owned(),
+                reason: format!(
+                    "principal moments {:.4e}, {:.4e}, {:.4e} kg·m² violate the triangle inequality \
+                     (largest > sum of the other two): no rigid body has this inertia",
+                    l[0], l[1], l[2]
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Saccade statistics quoted in Table 5-1 (Schilstra and van Hateren [53]).
+/// Carried for later comparison with simulated saccades; the plant does not use
+/// them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaccadeStats {
+    /// Upper bound of the saccade heading change, rad (Table 5-1: < 50°).
+    pub max_angle_rad: f64,
+    /// Shortest saccade duration, s (Table 5-1: 20 ms).
+    pub min_duration_s: f64,
+    /// Longest saccade duration, s (Table 5-1: 30 ms).
+    pub max_duration_s: f64,
+}
+
+/// Kinematic and inertial characteristics of one species, Table 5-1, SI units.
+///
+/// Deserialised from a species preset (`launch_configs/species/*.yaml`) and
+/// checked by [`Species::validate`]; [`Species::from_yaml_str`] does both.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Species {
+    /// Species name, e.g. "Calliphora vicina".
+    pub name: String,
+    /// Body mass `m = W/g`, kg (Table 5-1: 100 mg).
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass, body frame FRD, kg·m² (Table 5-1).
+    pub inertia: Inertia,
+    /// Maximum body angular velocity `ω_max`, rad/s (Table 5-1: 2000 deg/s).
+    pub max_angular_velocity_rad_s: f64,
+    /// Maximum body angular acceleration `α_max`, rad/s² (Table 5-1: 1.2e5 deg/s²).
+    pub max_angular_acceleration_rad_s2: f64,
+    /// Maximum horizontal speed `V_max` used by the simulation, m/s
+    /// (§5.2.2: the wind-tunnel value, 2 m/s, not the cage value 1.2 m/s).
+    pub max_horizontal_speed_m_s: f64,
+    /// Maximum vertical speed, m/s (Table 5-1, cage: 0.8 m/s).
+    pub max_vertical_speed_m_s: f64,
+    /// Maximum horizontal acceleration, m/s² (Table 5-1: 2 g).
+    pub max_horizontal_acceleration_m_s2: f64,
+    /// Maximum vertical acceleration, m/s² (Table 5-1: 1 g).
+    pub max_vertical_acceleration_m_s2: f64,
+    /// Saccade statistics (Table 5-1), optional.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saccade: Option<SaccadeStats>,
+    /// Where the numbers come from (free text).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<String>,
+}
+
+impl Species {
+    /// Table 5-1 of the dissertation (Calliphora vicina), converted to SI with
+    /// standard gravity for the accelerations given in g. The preset file
+    /// `launch_configs/species/calliphora_vicina.yaml` holds the same values.
+    pub fn calliphora_vicina() -> Self {
+        Self {
+            name: "Calliphora vicina".to_owned(),
+            mass_kg: 100e-6,
+            inertia: Inertia::diagonal(3.4e-10, 7.5e-10, 8.8e-10),
+            max_angular_velocity_rad_s: 2000f64.to_radians(),
+            max_angular_acceleration_rad_s2: 1.2e5f64.to_radians(),
+            max_horizontal_speed_m_s: 2.0,
+            max_vertical_speed_m_s: 0.8,
+            max_horizontal_acceleration_m_s2: 2.0 * STANDARD_GRAVITY,
+            max_vertical_acceleration_m_s2: STANDARD_GRAVITY,
+            saccade: Some(SaccadeStats {
+                max_angle_rad: 50f64.to_radians(),
+                min_duration_s: 0.020,
+                max_duration_s: 0.030,
+            }),
+            source: Some("dissertation Table 5-1, after Schilstra and van Hateren [53]".to_owned()),
+        }
+    }
+
+    /// Parses a species preset from YAML and validates it.
+    pub fn from_yaml_str(text: &str) -> Result<Self, ParamError> {
+        let s: Species = serde_norway::from_str(text)?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads, parses and validates a species preset file.
+    pub fn from_yaml_file(path: impl AsRef<Path>) -> Result<Self, ParamError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_yaml_str(&text)
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_positive("mass_kg", self.mass_kg)?;
+        self.inertia.validate("inertia")?;
+        check_positive(
+            "max_angular_velocity_rad_s",
+            self.max_angular_velocity_rad_s,
+        )?;
+        check_positive(
+            "max_angular_acceleration_rad_s2",
+            self.max_angular_acceleration_rad_s2,
+        )?;
+        check_positive("max_horizontal_speed_m_s", self.max_horizontal_speed_m_s)?;
+        check_positive("max_vertical_speed_m_s", self.max_vertical_speed_m_s)?;
+        check_positive(
+            "max_horizontal_acceleration_m_s2",
+            self.max_horizontal_acceleration_m_s2,
+        )?;
+        check_positive(
+            "max_vertical_acceleration_m_s2",
+            self.max_vertical_acceleration_m_s2,
+        )?;
+        if let Some(s) = &self.saccade {
+            check_positive("saccade.max_angle_rad", s.max_angle_rad)?;
+            check_positive("saccade.min_duration_s", s.min_duration_s)?;
+            check_positive("saccade.max_duration_s", s.max_duration_s)?;
+            if s.max_duration_s < s.min_duration_s {
+                return Err(ParamError::OutOfRange {
+                    field: "saccade.max_duration_s".to_owned(),
+                    value: s.max_duration_s,
+                    min: s.min_duration_s,
+                    max: f64::INFINITY,
+                });
+            }
+        }
+        Ok(())
+    }
+}
