@@ -1,0 +1,35 @@
+# Campaniform afferent spikes of one haltere's sensillum field over one
+# stroke cycle (or one batch of integration steps), sampled on the haltere
+# sensing node's fixed integration step.
+#
+# Integration step k (k = 0 .. len(spike_counts) - 1) covers the sim time
+#   t_k = header.stamp + k * dt   (s)
+# spike_counts and stroke_phase have one entry per step and the same length.
+
+# stamp: sim time t_0 of step 0 (the first sample described), not the
+# publish time. frame_id: the haltere frame, "haltere_right" (frame b) or
+# "haltere_left" (frame c).
+std_msgs/Header header
+
+# Which haltere: "left" or "right".
+string side
+
+# Index of the stroke cycle these steps belong to, counted from 0 at the start
+# of the run (dimensionless).
+uint32 stroke_cycle
+
+# Integration step, s (> 0). Step k is at header.stamp + k * dt.
+float64 dt
+
+# Number of campaniform sensilla in the field (dimensionless). spike_counts[k]
+# is at most num_sensilla times the spikes one sensillum can fire in one step.
+uint32 num_sensilla
+
+# Spikes fired by the whole field during step k, summed over all sensilla
+# (count per step).
+uint16[] spike_counts
+
+# Stroke phase at step k, rad, in [0, 2*pi): omega_h * t mod 2*pi, the argument
+# of the stroke profiles (4-1)/(4-2). 0 is mid-stroke on the upstroke
+# (gamma = 0, d(gamma)/dt > 0), pi is mid-stroke on the downstroke.
+float64[] stroke_phase

@@ -1,0 +1,373 @@
+//! The CDR bytes ros2-client puts on the wire for our message mirrors equal
+//! the bytes real rclpy produces (`rclpy.serialization.serialize_message`,
+//! Fast DDS typesupport) for the same values. The project's own messages,
+//! which rclpy cannot know without a colcon build, are compared with the
+//! rosbags CDR serializer instead, from the `.msg` files in `msgs/msg/`.
+//!
+//! Needs the venv: `scripts/setup_python.sh`.
+
+mod common;
+
+use std::io::Write;
+use std::process::Stdio;
+
+use haltere_msgs::{
+    Clock, HaltereAfferents, HaltereState, Header, Imu, Odometry, Point, Pose, PoseWithCovariance,
+    Quaternion, RosType, Time, Twist, TwistStamped, TwistWithCovariance, Vector3, Wrench,
+    WrenchStamped,
+};
+use ros2_client::dds::rustdds::{
+    bytes::Bytes,
+    no_key::{DeserializerAdapter, SerializerAdapter},
+    CDRDeserializerAdapter, CDRSerializerAdapter, SerializedPayload,
+};
+use serde::{de::DeserializeOwned, Serialize};
+
+/// The serialized payload exactly as a ros2-client `Publisher<T>` sends it:
+/// its `DataWriterCdr` uses `CDRSerializerAdapter<T, LittleEndian>`, and
+/// RustDDS prefixes the 4-byte encapsulation header (`CDR_LE`, options 0).
+fn wire_bytes<T: Serialize>(value: &T) -> Vec<u8> {
+    let body = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::to_bytes(value)
+        .expect("CDR serialization");
+    let rep_id = <CDRSerializerAdapter<T> as SerializerAdapter<T>>::output_encoding();
+    Bytes::from(SerializedPayload::new_from_bytes(rep_id, body)).to_vec()
+}
+
+/// Decodes a serialized payload the way a ros2-client `Subscription<T>` does.
+fn from_wire<T: DeserializeOwned>(bytes: &[u8]) -> T {
+    let payload = SerializedPayload::from_bytes(&Bytes::copy_from_slice(bytes)).unwrap();
+    <CDRDeserializerAdapter<T> as DeserializerAdapter<T>>::from_bytes(
+        &payload.value,
+        payload.representation_identifier,
+    )
+    .expect("CDR deserialization")
+}
+
+fn stamp() -> Time {
+    Time {
+        sec: 1_234_567,
+        nanosec: 890_123_456,
+    }
+}
+
+/// Distinct numbers, so a swapped field or a wrong offset cannot go unseen.
+fn seq<const N: usize>(start: f64) -> [f64; N] {
+    std::array::from_fn(|i| start + 0.125 * i as f64 - 1e-3 * (i * i) as f64)
+}
+
+fn imu() -> Imu {
+    Imu {
+        // 9 characters + NUL: the next f64 needs padding, as often on the wire.
+        header: Header::new(stamp(), "base_link"),
+        orientation: Quaternion {
+            x: 0.1,
+            y: -0.2,
+            z: 0.3,
+            w: 0.927_361_849_549_570_4,
+        },
+        orientation_covariance: seq(0.01),
+        angular_velocity: Vector3 {
+            x: 1.5,
+            y: -2.25,
+            z: 3.125,
+        },
+        angular_velocity_covariance: seq(0.02),
+        linear_acceleration: Vector3 {
+            x: -0.5,
+            y: 0.75,
+            z: 9.806_65,
+        },
+        linear_acceleration_covariance: seq(0.03),
+    }
+}
+
+fn wrench_stamped() -> WrenchStamped {
+    WrenchStamped {
+        header: Header::new(
+            Time {
+                sec: -3,
+                nanosec: 7,
+            },
+            "fly_body",
+        ),
+        wrench: Wrench {
+            force: Vector3 {
+                x: 1e-5,
+                y: -2e-5,
+                z: 1.2e-4,
+            },
+            torque: Vector3 {
+                x: -3.5e-9,
+                y: 4.25e-9,
+                z: -5.125e-9,
+            },
+        },
+    }
+}
+
+fn odometry() -> Odometry {
+    Odometry {
+        header: Header::new(stamp(), "odom"),
+        child_frame_id: "base_link_flu".into(),
+        pose: PoseWithCovariance {
+            pose: Pose {
+                position: Point {
+                    x: 12.5,
+                    y: -7.25,
+                    z: 0.375,
+                },
+                orientation: Quaternion {
+                    x: -0.5,
+                    y: 0.5,
+                    z: 0.5,
+                    w: 0.5,
+                },
+            },
+            covariance: seq(0.001),
+        },
+        twist: TwistWithCovariance {
+            twist: Twist {
+                linear: Vector3 {
+                    x: 0.8,
+                    y: 0.05,
+                    z: -0.02,
+                },
+                angular: Vector3 {
+                    x: 0.3,
+                    y: -1.1,
+                    z: 2.7,
+                },
+            },
+            covariance: seq(-0.5),
+        },
+    }
+}
+
+fn twist_stamped() -> TwistStamped {
+    TwistStamped {
+        header: Header::new(stamp(), "b"),
+        twist: Twist {
+            linear: Vector3 {
+                x: 0.25,
+                y: -0.5,
+                z: 0.75,
+            },
+            angular: Vector3 {
+                x: -1.0,
+                y: 2.0,
+                z: -3.0,
+            },
+        },
+    }
+}
+
+fn afferents() -> HaltereAfferents {
+    HaltereAfferents {
+        header: Header::new(stamp(), "haltere_left"),
+        side: "left".into(),
+        stroke_cycle: 4321,
+        dt: 2.5e-5,
+        num_sensilla: 37,
+        spike_counts: vec![0, 1, 3, 65_535, 12, 7, 0],
+        stroke_phase: vec![0.0, 0.3, 0.6, 0.9, 1.2, 1.5, 6.2],
+    }
+}
+
+fn haltere_state() -> HaltereState {
+    HaltereState {
+        header: Header::new(stamp(), "haltere_right"),
+        side: "right".into(),
+        gamma: 1.2,
+        theta: -0.0125,
+        theta_dot: 3.75,
+        omega1: 0.5,
+        omega2: -1.5,
+        omega3: 2.5,
+    }
+}
+
+/// Whether reference bytes decode, with ros2-client's decoder, to the value.
+type DecodesBack = Box<dyn Fn(&[u8]) -> bool>;
+
+/// One message to compare: its ROS type, its JSON for Python, Rust's wire
+/// bytes, and a check that Rust decodes the reference bytes back to the value.
+struct Case {
+    type_name: String,
+    json: serde_json::Value,
+    rust: Vec<u8>,
+    decodes_back: DecodesBack,
+}
+
+fn case<T>(value: T) -> Case
+where
+    T: RosType + Serialize + DeserializeOwned + PartialEq + 'static,
+{
+    Case {
+        type_name: T::ros_type_name(),
+        json: serde_json::to_value(&value).unwrap(),
+        rust: wire_bytes(&value),
+        decodes_back: Box::new(move |bytes| from_wire::<T>(bytes) == value),
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Vec<u8> {
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .collect()
+}
+
+/// What `tests/py/serialize.py` returns for one case.
+struct Reference {
+    /// `rclpy.serialization.serialize_message`; None for our own types.
+    rclpy: Option<Vec<u8>>,
+    /// rosbags' CDR serializer.
+    rosbags: Vec<u8>,
+    /// Offsets of the alignment padding bytes, from the `.msg` layout.
+    padding: Vec<usize>,
+    /// Total length from the `.msg` layout.
+    size: usize,
+}
+
+/// Runs `tests/py/serialize.py` on the cases.
+fn python_serialize(cases: &[Case]) -> Vec<Reference> {
+    let input: Vec<_> = cases
+        .iter()
+        .map(|c| serde_json::json!({ "type": c.type_name, "value": c.json }))
+        .collect();
+    let msg_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("msg");
+    let script = common::py_script("serialize.py");
+    let mut child = common::python_command(60, &script, &[msg_dir.to_str().unwrap()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start Python");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(serde_json::to_string(&input).unwrap().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "serialize.py failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let reply: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(reply.len(), cases.len());
+    reply
+        .iter()
+        .map(|r| Reference {
+            rclpy: r["rclpy"].as_str().map(unhex),
+            rosbags: unhex(r["rosbags"].as_str().unwrap()),
+            padding: r["padding"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| p.as_u64().unwrap() as usize)
+                .collect(),
+            size: r["size"].as_u64().unwrap() as usize,
+        })
+        .collect()
+}
+
+/// Asserts that `ours` equals `theirs` in every byte that carries data, and
+/// that our padding bytes are zero. Returns how many padding bytes differed
+/// (Fast CDR leaves them uninitialised).
+fn assert_same_cdr(what: &str, ours: &[u8], theirs: &[u8], r: &Reference) -> usize {
+    let context = || format!("{what}\n  ours:   {}\n  theirs: {}", hex(ours), hex(theirs));
+    assert_eq!(
+        ours.len(),
+        r.size,
+        "ours has not the .msg layout's length: {}",
+        context()
+    );
+    assert_eq!(
+        theirs.len(),
+        r.size,
+        "theirs has not the .msg layout's length: {}",
+        context()
+    );
+    let data_diffs: Vec<usize> = (0..ours.len())
+        .filter(|i| !r.padding.contains(i) && ours[*i] != theirs[*i])
+        .collect();
+    assert!(
+        data_diffs.is_empty(),
+        "data bytes differ at offsets {data_diffs:?}: {}",
+        context()
+    );
+    assert!(
+        r.padding.iter().all(|&i| ours[i] == 0),
+        "our padding is not zero: {}",
+        context()
+    );
+    r.padding.iter().filter(|&&i| ours[i] != theirs[i]).count()
+}
+
+#[test]
+fn cdr_bytes_equal_rclpy_serialize_message() {
+    let cases = vec![
+        case(imu()),
+        case(wrench_stamped()),
+        case(odometry()),
+        case(twist_stamped()),
+        case(Clock { clock: stamp() }),
+        case(Header::new(stamp(), "x")),
+    ];
+    let reference = python_serialize(&cases);
+    for (c, r) in cases.iter().zip(&reference) {
+        let rclpy = r.rclpy.as_ref().expect("rclpy knows every standard type");
+        let what = format!(
+            "{}: ros2-client (ours) vs rclpy serialize_message",
+            c.type_name
+        );
+        let padding_diffs = assert_same_cdr(&what, &c.rust, rclpy, r);
+        // rosbags zeroes its padding, as RustDDS does: equal in every byte.
+        assert_eq!(
+            hex(&c.rust),
+            hex(&r.rosbags),
+            "{}: ros2-client vs rosbags",
+            c.type_name
+        );
+        assert!(
+            (c.decodes_back)(rclpy),
+            "{}: rclpy bytes do not decode back",
+            c.type_name
+        );
+        eprintln!(
+            "{}: {} bytes; data bytes identical to rclpy; {} padding bytes, {} of them \
+             non-zero in rclpy's output",
+            c.type_name,
+            c.rust.len(),
+            r.padding.len(),
+            padding_diffs
+        );
+    }
+}
+
+#[test]
+fn own_messages_match_the_msg_files() {
+    let cases = vec![case(afferents()), case(haltere_state())];
+    let reference = python_serialize(&cases);
+    for (c, r) in cases.iter().zip(&reference) {
+        assert!(r.rclpy.is_none());
+        let what = format!(
+            "{}: ros2-client (ours) vs rosbags with msgs/msg/*.msg",
+            c.type_name
+        );
+        assert_same_cdr(&what, &c.rust, &r.rosbags, r);
+        assert_eq!(hex(&c.rust), hex(&r.rosbags), "{what}");
+        assert!(
+            (c.decodes_back)(&r.rosbags),
+            "{}: rosbags bytes do not decode back",
+            c.type_name
+        );
+    }
+}
