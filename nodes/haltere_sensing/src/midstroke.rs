@@ -32,7 +32,7 @@ pub struct Crossing {
 
 impl Crossing {
     pub fn is_upstroke(&self) -> bool {
-        self.k % 2 == 0
+        self.k.is_multiple_of(2)
     }
     /// dθ/dγ = θ'/γ', rad/rad.
     pub fn slope(&self) -> f64 {

@@ -1,0 +1,26 @@
+//! One module per subcommand.
+
+mod compare_models;
+mod error_map;
+mod trajectory;
+
+use crate::output::CliResult;
+use clap::Subcommand;
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// One haltere's out-of-plane trajectory θ(γ), Figs. 3-4 to 3-7
+    Trajectory(trajectory::TrajectoryArgs),
+    /// Eqs. (3-12), (3-13) and (3-14) side by side, Fig. 3-8
+    CompareModels(compare_models::CompareArgs),
+    /// Decoupling error over a pitch × yaw grid, Figs. 3-10 and 3-11
+    ErrorMap(error_map::ErrorMapArgs),
+}
+
+pub fn run(command: Command) -> CliResult {
+    match command {
+        Command::Trajectory(a) => trajectory::run(a),
+        Command::CompareModels(a) => compare_models::run(a),
+        Command::ErrorMap(a) => error_map::run(a),
+    }
+}
