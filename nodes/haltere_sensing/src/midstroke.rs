@@ -93,9 +93,10 @@ impl MidstrokeTracker {
     }
 }
 
-/// Cubic Hermite value and derivative at fraction `s` of a step of length `dt`.
+/// Cubic Hermite value and derivative at fraction `s` ∈ [0, 1] of a step of
+/// length `dt` between the states `a` and `b` (error O(dt⁴), as RK4's).
 #[inline]
-fn hermite(s: f64, dt: f64, a: &HaltereState, b: &HaltereState) -> (f64, f64) {
+pub fn hermite(s: f64, dt: f64, a: &HaltereState, b: &HaltereState) -> (f64, f64) {
     if s >= 1.0 {
         return (b.theta, b.theta_dot);
     }

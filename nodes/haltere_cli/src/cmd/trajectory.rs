@@ -8,7 +8,9 @@ use clap::Args;
 use haltere_frames::haltere::{HaltereFrame, HaltereRates};
 use haltere_frames::Side;
 use haltere_sensing::dynamics::FrameRates;
-use haltere_sensing::Haltere;
+use haltere_sensing::midstroke::hermite;
+use haltere_sensing::stroke::Stroke;
+use haltere_sensing::{Haltere, HaltereState};
 use nalgebra::Vector3;
 use std::path::PathBuf;
 
@@ -100,7 +102,7 @@ pub fn run(a: TrajectoryArgs) -> CliResult {
         .copied()
         .filter(|r| r.t >= t_start - 1e-12)
         .collect();
-    let average = up_down_average(&tail, params.stroke_amplitude, 181);
+    let average = up_down_average(&tail, h.stroke(), params.dt, 181);
     let peak = tail.iter().fold(0.0f64, |m, r| m.max(r.theta.abs()));
     let title = format!(
         "Haltere trajectory, eq. ({}) — {what}; fn = {} Hz, ζ = {}, fh = {} Hz",
@@ -123,7 +125,7 @@ pub fn run(a: TrajectoryArgs) -> CliResult {
                 PALETTE[0],
             )
             .width(1),
-            Series::line("up/down average", average, PALETTE[1]).width(3),
+            Series::line("up/down average", average, PALETTE[1]).width(2),
         ],
     )?;
     println!(
@@ -139,9 +141,11 @@ pub fn run(a: TrajectoryArgs) -> CliResult {
 }
 
 /// θ averaged over every half-stroke (up and down alike) at `n` stroke angles
-/// spanning [−A, A] (the bisecting curve of Fig. 3-6). Each half-stroke is
-/// monotonic in γ, so θ is interpolated linearly at each grid angle.
-fn up_down_average(rows: &[Row], amplitude: f64, n: usize) -> Vec<(f64, f64)> {
+/// spanning [−A, A] (the bisecting curve of Fig. 3-6). Within each step the
+/// time at which γ reaches a grid angle is found by bisection on the analytic
+/// stroke, and θ there by the step's cubic Hermite interpolant.
+fn up_down_average(rows: &[Row], stroke: &Stroke, dt: f64, n: usize) -> Vec<(f64, f64)> {
+    let amplitude = stroke.amplitude();
     let grid: Vec<f64> = (0..n)
         .map(|i| -amplitude + 2.0 * amplitude * i as f64 / (n - 1) as f64)
         .collect();
@@ -149,17 +153,33 @@ fn up_down_average(rows: &[Row], amplitude: f64, n: usize) -> Vec<(f64, f64)> {
     let mut count = vec![0u32; n];
     for pair in rows.windows(2) {
         let (a, b) = (pair[0], pair[1]);
-        let (lo, hi) = if a.gamma <= b.gamma { (a, b) } else { (b, a) };
-        if hi.gamma <= lo.gamma {
-            continue;
-        }
+        let (lo, hi) = (a.gamma.min(b.gamma), a.gamma.max(b.gamma));
         for (i, g) in grid.iter().enumerate() {
-            // Half-open on one side so a grid angle hit exactly is counted once.
-            if *g >= lo.gamma && *g < hi.gamma {
-                let s = (g - lo.gamma) / (hi.gamma - lo.gamma);
-                sum[i] += lo.theta + s * (hi.theta - lo.theta);
-                count[i] += 1;
+            // Half-open so that a grid angle hit exactly is counted once.
+            if *g < lo || *g >= hi {
+                continue;
             }
+            let rising = b.gamma > a.gamma;
+            let (mut s0, mut s1) = (0.0, 1.0);
+            for _ in 0..40 {
+                let mid = 0.5 * (s0 + s1);
+                let below = stroke.gamma(a.t + mid * dt).0 < *g;
+                if below == rising {
+                    s0 = mid;
+                } else {
+                    s1 = mid;
+                }
+            }
+            let x0 = HaltereState {
+                theta: a.theta,
+                theta_dot: a.theta_dot,
+            };
+            let x1 = HaltereState {
+                theta: b.theta,
+                theta_dot: b.theta_dot,
+            };
+            sum[i] += hermite(0.5 * (s0 + s1), dt, &x0, &x1).0;
+            count[i] += 1;
         }
     }
     grid.iter()
