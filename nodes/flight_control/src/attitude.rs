@@ -1,0 +1,492 @@
+//! PD attitude control with tanh torque limits, skid-to-turn and saccadic
+//! bank-to-turn (dissertation §5.2.3, Fig. 5-2, §5.3.4, Figs. 5-11/5-12).
+//!
+//! # Errors and modes
+//! The navigation direction `û` (NED unit vector, (5-14)) fixes the commanded
+//! azimuth `ψ_d = atan2(û_E, û_N)`; the commanded pitch is 0 and the commanded
+//! roll is 0 in skid-to-turn. Attitude is read as ZYX Euler angles (ψ yaw,
+//! θ pitch, φ roll) of the body(FRD)→world(NED) rotation, and the heading error
+//! is `e_ψ = wrap(ψ − ψ_d)` ∈ (−π, π].
+//!
+//! * **Skid-to-turn** (`|e_ψ| ≤ e_bank`): the three axes are controlled
+//!   independently, `P = (−Kp_x φ, −Kp_y θ, −Kp_z e_ψ)`.
+//! * **Bank-to-turn** (`|e_ψ| > e_bank`, left again below `e_bank/2`): the fly
+//!   rolls to `φ_d = clamp(−k_bank e_ψ, ±φ_max)` and turns with a torque about
+//!   the world vertical `T_v = −Kp_z e_ψ` plus an elevation torque
+//!   `T_e = −Kp_y θ`, resolved into the body pitch and yaw axes with a roll
+//!   angle `φ_r`, the desired roll `φ_d` (Fig. 5-11) or the actual roll `φ`
+//!   (Fig. 5-12):
+//!   ```text
+//!   P_x = −Kp_x (φ − φ_d)
+//!   P_y =  T_e cos φ_r + T_v sin φ_r
+//!   P_z = −T_e sin φ_r + T_v cos φ_r
+//!   ```
+//!   (the world vertical has body components `(0, sin φ, cos φ)` at zero pitch,
+//!   the Euler pitch axis `(0, cos φ, −sin φ)`).
+//!
+//! # Damping and limits
+//! The rate damping is always per body axis, `D = −K_d ω̂` with `ω̂` from the
+//! selected [`crate::RateFeedback`] (`D = 0` without feedback). Per body axis
+//! the commanded torque is
+//! ```text
+//! T_i = T_max,i · tanh((P_i + D_i) / T_max,i)
+//! ```
+//! so it never exceeds the maximum wing torque of Table 5-2 and equals the PD
+//! law for small signals. With `Kp = ωn² J`, `Kd = 2ζωn J` a linearised axis
+//! `J ë = −Kp e − Kd ė` has natural frequency ωn and damping ratio ζ.
+//!
+//! # Forces
+//! "Applied in the body frame as if there was zero attitude error" (§5.3.2.1):
+//! `F_xd = F_fwd,max ‖û_h‖ max(cos e_ψ, 0)`, `F_yd = 0`,
+//! `F_zd = −(m g + F_v,max û_up)` (FRD z is down, `û_up = −û_z`). The text does
+//! not say how thrust behaves while the heading is wrong; the `cos e_ψ` factor
+//! (no forward push while facing away) is this project's choice.
+//!
+//! # Held avoidance heading
+//! While the summed avoidance activation `Σσ_obs` exceeds `hold_activation`,
+//! the current direction is latched; after the response ends the latched
+//! direction is kept for `hold_time_s` (§5.2.3: "maintains the flight path
+//! associated with the obstruction avoidance response for a short time, or
+//! until another obstruction causes a response").
+
+use fly_plant::{DerivedParams, PerAxis, Species, Wrench, STANDARD_GRAVITY};
+use haltere_frames::BodyFrd;
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Which roll angle resolves the turn torques in bank-to-turn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RollSource {
+    /// The commanded roll φ_d: a reflex that assumes the roll is achieved (Fig. 5-11).
+    Desired,
+    /// The measured roll φ (Fig. 5-12).
+    #[default]
+    Actual,
+}
+
+/// Saccade (bank-to-turn) settings, §5.2.3 and §5.3.4. Angles in degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SaccadeParams {
+    /// Heading error above which bank-to-turn is entered, deg ("a user
+    /// defined limit"; here 20°). Left again below half of it.
+    pub bank_threshold_deg: f64,
+    /// `k_bank` of `φ_d = −k_bank e_ψ`, deg of roll per deg of heading error.
+    pub bank_gain: f64,
+    /// Maximum bank angle φ_max, deg (here 45°).
+    pub max_bank_deg: f64,
+    /// Roll used to resolve the turn torques.
+    pub roll_source: RollSource,
+    /// How long the avoidance direction is held after the response, s.
+    pub hold_time_s: f64,
+    /// `Σσ_obs` above which the avoidance direction is latched.
+    pub hold_activation: f64,
+}
+
+impl Default for SaccadeParams {
+    fn default() -> Self {
+        Self {
+            bank_threshold_deg: 20.0,
+            bank_gain: 1.0,
+            max_bank_deg: 45.0,
+            roll_source: RollSource::Actual,
+            hold_time_s: 0.25,
+            hold_activation: 0.5,
+        }
+    }
+}
+
+/// All gains and limits of the controller, SI units, per body axis (FRD).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlParams {
+    /// Proportional gains `Kp = ωn² J`, N·m/rad (Table 5-2).
+    pub kp_n_m_per_rad: PerAxis,
+    /// Rate (damping) gains `Kd = 2ζωn J`, N·m/(rad/s) (Table 5-2).
+    pub kd_n_m_per_rad_s: PerAxis,
+    /// Torque limits `T_max = J α_max`, N·m (Table 5-2).
+    pub max_torque_n_m: PerAxis,
+    /// Weight `m g`, N.
+    pub weight_n: f64,
+    /// Largest forward force `m a_h,max`, N (Table 5-2 "Max Force").
+    pub max_forward_force_n: f64,
+    /// Largest vertical force beyond the weight, `m a_v,max`, N.
+    pub max_vertical_force_n: f64,
+    pub saccade: SaccadeParams,
+}
+
+/// A control parameter that failed validation; `field` is its path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("control.{field}: {reason}")]
+pub struct ControlParamError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl ControlParams {
+    /// Gains of Table 5-2 for `species`, standard gravity, default saccades.
+    pub fn from_derived(species: &Species, d: &DerivedParams) -> Self {
+        Self {
+            kp_n_m_per_rad: d.prop_gain_n_m_per_rad,
+            kd_n_m_per_rad_s: d.rate_gain_n_m_per_rad_s,
+            max_torque_n_m: d.max_torque_n_m,
+            weight_n: species.mass_kg * STANDARD_GRAVITY,
+            max_forward_force_n: d.max_force_n,
+            max_vertical_force_n: d.max_vertical_force_n,
+            saccade: SaccadeParams::default(),
+        }
+    }
+
+    /// Every value finite; gains `≥ 0`, limits and weight `> 0`, angles in range.
+    pub fn validate(&self) -> Result<(), ControlParamError> {
+        let err = |field: &str, reason: String| ControlParamError {
+            field: field.to_owned(),
+            reason,
+        };
+        let axes = |name: &str, v: &PerAxis, strict: bool| -> Result<(), ControlParamError> {
+            for (axis, x) in [("roll", v.roll), ("pitch", v.pitch), ("yaw", v.yaw)] {
+                let field = format!("{name}.{axis}");
+                if !x.is_finite() {
+                    return Err(err(&field, format!("{x} is not finite")));
+                }
+                if (strict && x <= 0.0) || x < 0.0 {
+                    return Err(err(
+                        &field,
+                        format!("must be {} 0, got {x}", if strict { ">" } else { ">=" }),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        axes("kp_n_m_per_rad", &self.kp_n_m_per_rad, false)?;
+        axes("kd_n_m_per_rad_s", &self.kd_n_m_per_rad_s, false)?;
+        axes("max_torque_n_m", &self.max_torque_n_m, true)?;
+        let s = &self.saccade;
+        for (field, v) in [
+            ("weight_n", self.weight_n),
+            ("max_forward_force_n", self.max_forward_force_n),
+            ("max_vertical_force_n", self.max_vertical_force_n),
+            ("saccade.bank_threshold_deg", s.bank_threshold_deg),
+            ("saccade.max_bank_deg", s.max_bank_deg),
+        ] {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(err(field, format!("must be finite and > 0, got {v}")));
+            }
+        }
+        for (field, v) in [
+            ("saccade.bank_gain", s.bank_gain),
+            ("saccade.hold_time_s", s.hold_time_s),
+            ("saccade.hold_activation", s.hold_activation),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(err(field, format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        if s.max_bank_deg >= 90.0 || s.bank_threshold_deg >= 180.0 {
+            return Err(err(
+                "saccade.max_bank_deg",
+                "bank must be < 90° and the threshold < 180°".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Current turn mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TurnMode {
+    SkidToTurn,
+    BankToTurn,
+}
+
+/// Everything one control step produced.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControlOutput {
+    /// Commanded wing wrench, FRD (force N, torque N·m), before allocation.
+    pub wrench: Wrench,
+    /// Attitude (proportional) part `P` before the tanh, FRD, N·m.
+    pub torque_p_n_m: BodyFrd,
+    /// Damping part `D = −Kd ω̂` before the tanh, FRD, N·m.
+    pub torque_d_n_m: BodyFrd,
+    pub mode: TurnMode,
+    /// Commanded azimuth ψ_d, rad.
+    pub heading_cmd_rad: f64,
+    /// `e_ψ = wrap(ψ − ψ_d)`, rad.
+    pub heading_error_rad: f64,
+    /// Commanded roll φ_d, rad.
+    pub roll_cmd_rad: f64,
+    /// ZYX Euler angles (roll φ, pitch θ, yaw ψ) of the attitude, rad.
+    pub euler_rad: [f64; 3],
+    /// Whether a latched avoidance direction was used.
+    pub held: bool,
+    /// Direction actually steered to, NED unit vector.
+    pub direction: Vector3<f64>,
+}
+
+/// Wraps an angle to (−π, π].
+#[inline]
+pub fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut x = a.rem_euclid(t);
+    if x > std::f64::consts::PI {
+        x -= t;
+    }
+    x
+}
+
+/// The attitude controller of Fig. 5-2 with its saccade state.
+#[derive(Debug, Clone)]
+pub struct AttitudeController {
+    params: ControlParams,
+    mode: TurnMode,
+    heading_cmd: f64,
+    latched: Option<(Vector3<f64>, f64)>,
+}
+
+impl AttitudeController {
+    /// Validates the parameters; `initial_heading_rad` is the azimuth held
+    /// until a direction with a horizontal part arrives.
+    pub fn new(params: ControlParams, initial_heading_rad: f64) -> Result<Self, ControlParamError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            mode: TurnMode::SkidToTurn,
+            heading_cmd: initial_heading_rad,
+            latched: None,
+        })
+    }
+
+    pub fn params(&self) -> &ControlParams {
+        &self.params
+    }
+
+    /// One control step.
+    ///
+    /// * `time_s`: simulation time (for the hold timer), s;
+    /// * `attitude`: body(FRD)→world(NED);
+    /// * `rate`: rate estimate for damping, FRD rad/s, or `None` (no active damping);
+    /// * `direction`: navigation direction (5-14), NED (normalised here);
+    /// * `avoidance_activation`: `Σσ_obs` of the nearest obstacles.
+    pub fn step(
+        &mut self,
+        time_s: f64,
+        attitude: &UnitQuaternion<f64>,
+        rate: Option<&BodyFrd>,
+        direction: &Vector3<f64>,
+        avoidance_activation: f64,
+    ) -> ControlOutput {
+        let p = self.params;
+        let s = p.saccade;
+        // Held avoidance heading.
+        let mut dir = if direction.norm() > 1e-12 {
+            direction.normalize()
+        } else {
+            Vector3::zeros()
+        };
+        let mut held = false;
+        if avoidance_activation > s.hold_activation && dir != Vector3::zeros() {
+            self.latched = Some((dir, time_s + s.hold_time_s));
+        } else if let Some((d, until)) = self.latched {
+            if time_s <= until {
+                dir = d;
+                held = true;
+            } else {
+                self.latched = None;
+            }
+        }
+        let horiz = (dir.x * dir.x + dir.y * dir.y).sqrt();
+        if horiz > 1e-6 {
+            self.heading_cmd = dir.y.atan2(dir.x);
+        }
+        let (roll, pitch, yaw) = attitude.euler_angles();
+        let e_psi = wrap_pi(yaw - self.heading_cmd);
+        let thr = s.bank_threshold_deg.to_radians();
+        self.mode = match self.mode {
+            TurnMode::SkidToTurn if e_psi.abs() > thr => TurnMode::BankToTurn,
+            TurnMode::BankToTurn if e_psi.abs() < 0.5 * thr => TurnMode::SkidToTurn,
+            m => m,
+        };
+        let kp = p.kp_n_m_per_rad;
+        let (roll_cmd, tp) = match self.mode {
+            TurnMode::SkidToTurn => (
+                0.0,
+                BodyFrd::new(-kp.roll * roll, -kp.pitch * pitch, -kp.yaw * e_psi),
+            ),
+            TurnMode::BankToTurn => {
+                let max_bank = s.max_bank_deg.to_radians();
+                let phi_d = (-s.bank_gain * e_psi).clamp(-max_bank, max_bank);
+                let phi_r = match s.roll_source {
+                    RollSource::Desired => phi_d,
+                    RollSource::Actual => roll,
+                };
+                let (sr, cr) = phi_r.sin_cos();
+                let t_v = -kp.yaw * e_psi;
+                let t_e = -kp.pitch * pitch;
+                (
+                    phi_d,
+                    BodyFrd::new(
+                        -kp.roll * (roll - phi_d),
+                        t_e * cr + t_v * sr,
+                        -t_e * sr + t_v * cr,
+                    ),
+                )
+            }
+        };
+        let kd = p.kd_n_m_per_rad_s.to_vector();
+        let td = rate.map_or(BodyFrd::zeros(), |w| -kd.component_mul(w));
+        let tmax = p.max_torque_n_m.to_vector();
+        let sum = tp + td;
+        let torque = BodyFrd::from_fn(|i, _| tmax[i] * (sum[i] / tmax[i]).tanh());
+        let up = -dir.z;
+        let force = BodyFrd::new(
+            p.max_forward_force_n * horiz * e_psi.cos().max(0.0),
+            0.0,
+            -(p.weight_n + p.max_vertical_force_n * up),
+        );
+        ControlOutput {
+            wrench: Wrench::new(force, torque),
+            torque_p_n_m: tp,
+            torque_d_n_m: td,
+            mode: self.mode,
+            heading_cmd_rad: self.heading_cmd,
+            heading_error_rad: e_psi,
+            roll_cmd_rad: roll_cmd,
+            euler_rad: [roll, pitch, yaw],
+            held,
+            direction: dir,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use fly_plant::AttitudeLoopDesign;
+
+    fn params() -> ControlParams {
+        let sp = Species::calliphora_vicina();
+        let d = sp.derive(&AttitudeLoopDesign::default()).unwrap();
+        ControlParams::from_derived(&sp, &d)
+    }
+
+    #[test]
+    fn small_signal_law_is_the_pd_law_with_design_frequency_and_damping() {
+        let p = params();
+        let sp = Species::calliphora_vicina();
+        let j = [sp.inertia.ixx, sp.inertia.iyy, sp.inertia.izz];
+        let kp = p.kp_n_m_per_rad.to_vector();
+        let kd = p.kd_n_m_per_rad_s.to_vector();
+        for i in 0..3 {
+            let wn = (kp[i] / j[i]).sqrt();
+            let zeta = kd[i] / (2.0 * (kp[i] * j[i]).sqrt());
+            assert_relative_eq!(wn, std::f64::consts::TAU * 5.0, max_relative = 1e-12);
+            assert_relative_eq!(zeta, 0.5, max_relative = 1e-12);
+        }
+        // A 0.1 mrad yaw error and a small roll rate give −Kp e − Kd ω to 1e-7.
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, 1e-4);
+        let w = BodyFrd::new(1e-3, 0.0, 0.0);
+        let out = c.step(0.0, &q, Some(&w), &Vector3::x(), 0.0);
+        let expect = BodyFrd::new(-kd[0] * 1e-3, 0.0, -kp[2] * 1e-4);
+        assert_relative_eq!(out.wrench.torque_body_n_m, expect, max_relative = 1e-6);
+        assert_eq!(out.mode, TurnMode::SkidToTurn);
+    }
+
+    #[test]
+    fn torques_never_exceed_the_wing_limit() {
+        let p = params();
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        let q = UnitQuaternion::from_euler_angles(1.0, -1.2, 3.0);
+        let w = BodyFrd::new(1e3, -1e3, 1e3);
+        let out = c.step(0.0, &q, Some(&w), &Vector3::new(-1.0, -1.0, 0.0), 0.0);
+        let t = out.wrench.torque_body_n_m;
+        let m = p.max_torque_n_m.to_vector();
+        for i in 0..3 {
+            assert!(t[i].abs() <= m[i] && t[i].abs() > 0.99 * m[i], "{i}: {t:?}");
+        }
+    }
+
+    #[test]
+    fn bank_to_turn_turns_about_the_world_vertical_with_actual_roll() {
+        let mut p = params();
+        p.saccade.roll_source = RollSource::Actual;
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        // Rolled 30° right, level pitch, heading north, commanded east (90° right turn).
+        let phi = 30f64.to_radians();
+        let q = UnitQuaternion::from_euler_angles(phi, 0.0, 0.0);
+        let out = c.step(0.0, &q, None, &Vector3::y(), 0.0);
+        assert_eq!(out.mode, TurnMode::BankToTurn);
+        assert_relative_eq!(out.roll_cmd_rad, 45f64.to_radians(), epsilon = 1e-12);
+        // Pitch/yaw part of P, mapped to the world: purely vertical (down = right turn).
+        let py = BodyFrd::new(0.0, out.torque_p_n_m.y, out.torque_p_n_m.z);
+        let world = q * py;
+        assert!(world.z > 0.0);
+        assert!(world.x.abs() < 1e-12 * world.norm() && world.y.abs() < 1e-9 * world.norm());
+        // With the desired roll the resolution uses 45°, not the actual 30°.
+        p.saccade.roll_source = RollSource::Desired;
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        let out = c.step(0.0, &q, None, &Vector3::y(), 0.0);
+        let world = q * BodyFrd::new(0.0, out.torque_p_n_m.y, out.torque_p_n_m.z);
+        assert!(world.y.abs() > 1e-3 * world.norm());
+        // Hysteresis: leaves bank-to-turn only below half the threshold.
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, 90f64.to_radians() - 0.25);
+        assert_eq!(
+            c.step(0.1, &q, None, &Vector3::y(), 0.0).mode,
+            TurnMode::BankToTurn
+        );
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, 90f64.to_radians() - 0.1);
+        assert_eq!(
+            c.step(0.2, &q, None, &Vector3::y(), 0.0).mode,
+            TurnMode::SkidToTurn
+        );
+    }
+
+    #[test]
+    fn avoidance_direction_is_held_then_released() {
+        let p = params();
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        let q = UnitQuaternion::identity();
+        let away = Vector3::new(0.0, 1.0, 0.0);
+        c.step(0.0, &q, None, &away, 2.0);
+        let out = c.step(0.1, &q, None, &Vector3::x(), 0.0);
+        assert!(out.held);
+        assert_relative_eq!(out.heading_cmd_rad, std::f64::consts::FRAC_PI_2);
+        let out = c.step(0.1 + p.saccade.hold_time_s, &q, None, &Vector3::x(), 0.0);
+        assert!(!out.held);
+        assert_relative_eq!(out.heading_cmd_rad, 0.0);
+    }
+
+    #[test]
+    fn forces_follow_the_navigation_vector() {
+        let p = params();
+        let mut c = AttitudeController::new(p, 0.0).unwrap();
+        let q = UnitQuaternion::identity();
+        let out = c.step(0.0, &q, None, &Vector3::x(), 0.0);
+        assert_relative_eq!(out.wrench.force_body_n.x, p.max_forward_force_n);
+        assert_relative_eq!(out.wrench.force_body_n.z, -p.weight_n);
+        let out = c.step(0.0, &q, None, &Vector3::new(0.0, 0.0, -1.0), 0.0);
+        assert_relative_eq!(out.wrench.force_body_n.x, 0.0);
+        assert_relative_eq!(
+            out.wrench.force_body_n.z,
+            -p.weight_n - p.max_vertical_force_n
+        );
+        assert_eq!(out.wrench.force_body_n.y, 0.0);
+    }
+
+    #[test]
+    fn bad_gains_are_refused_by_name() {
+        let mut p = params();
+        p.kd_n_m_per_rad_s.pitch = f64::INFINITY;
+        let e = AttitudeController::new(p, 0.0).unwrap_err();
+        assert_eq!(e.field, "kd_n_m_per_rad_s.pitch");
+        let mut p = params();
+        p.max_torque_n_m.yaw = -1.0;
+        assert_eq!(
+            AttitudeController::new(p, 0.0).unwrap_err().field,
+            "max_torque_n_m.yaw"
+        );
+    }
+}
