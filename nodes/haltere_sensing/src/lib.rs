@@ -13,6 +13,7 @@
 //! in `haltere_frames` (see its `haltere` module). This crate knows nothing of
 //! DDS.
 
+pub mod campaniform;
 pub mod dynamics;
 pub mod error_map;
 pub mod integrator;
