@@ -7,6 +7,8 @@
 //! * [`integrator`]: fixed-step RK4 for one haltere or the pair.
 //! * [`midstroke`]: averaged magnitude and slope at mid-stroke, calibration and
 //!   the ideal continuous decoder of §3.3.4.
+//! * [`streaming`]: the halteres driven by sampled body rates (a node's
+//!   `sensor_msgs/Imu` input), interpolated between samples.
 //! * [`error_map`]: the decoupling error maps of §3.3.5 (Figs. 3-10, 3-11).
 //!
 //! Frames, the FRD body axes and the sign of θ on the left haltere are fixed
@@ -19,6 +21,7 @@ pub mod error_map;
 pub mod integrator;
 pub mod midstroke;
 pub mod params;
+pub mod streaming;
 pub mod stroke;
 
 pub use integrator::{BodyRates, Haltere, HalterePair, HaltereState};

@@ -1,0 +1,496 @@
+//! ROS 2 node `rate_decoding`: campaniform afferents in, a haltere-measured
+//! `sensor_msgs/Imu` out (REP-145).
+//!
+//! | direction | topic | type | QoS |
+//! |---|---|---|---|
+//! | in | `/haltere/right/afferents`, `/haltere/left/afferents` | `haltere_msgs/msg/HaltereAfferents` | best-effort, keep-last 100 |
+//! | in (when `pass_linear_acceleration`) | `/fly/imu/truth` | `sensor_msgs/msg/Imu` | best-effort, keep-last 100 |
+//! | out | `/haltere/imu` | `sensor_msgs/msg/Imu`, one per stroke cycle | reliable, keep-last 10 |
+//!
+//! The output Imu: `header.frame_id` = parameter `frame_id` (body FLU,
+//! REP-103); `header.stamp` = the sim time of the middle of the stroke cycle
+//! the estimate describes; `angular_velocity` = the decoded body rates,
+//! converted once from the dissertation's FRD to FLU; its covariance is
+//! diagonal, `angular_velocity_variance` or, when that is negative, the
+//! quantisation variance of the calibration (one spike's worth of rate,
+//! squared, over 12); `orientation_covariance[0] = -1` (not provided);
+//! `linear_acceleration` is copied from the input Imu whose stamp is nearest
+//! when that Imu provides one, else marked not provided.
+//!
+//! The decoder streams integration steps; each afferent message pair (right,
+//! left) of one stroke cycle is turned back into steps with
+//! `t = stroke_cycle·T + stroke_phase₀/ωh + k·dt` on the haltere clock.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::time::Duration;
+
+use futures::StreamExt;
+use haltere_frames::BodyFrd;
+use haltere_msgs::{HaltereAfferents, Header, Imu, Time, Vector3};
+use haltere_ros::node::{run_node, StartError};
+use haltere_ros::params::FieldError;
+use haltere_ros::shutdown::shutdown_signal;
+use haltere_ros::{qos, NodeParams, RateLimited, RosNode};
+use haltere_sensing::campaniform::CampaniformParams;
+use haltere_sensing::HaltereParams;
+use rate_decoding::{
+    build_decoder, calibrate, AfferentStep, Calibration, CalibrationSpec, CycleEstimate,
+    DecoderKind, RateDecoder, SideSample,
+};
+use serde::{Deserialize, Serialize};
+
+const ABOUT: &str = "rate_decoding: decodes body rates from haltere campaniform afferents \
+(dissertation Ch. 4) and publishes them as a REP-145 sensor_msgs/Imu on /haltere/imu.";
+
+/// Every parameter of the node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecodingNodeParams {
+    /// The haltere pair the afferents come from [`haltere.*`]; must equal the
+    /// sensing node's (share them under `/**` in the params file).
+    pub haltere: HaltereParams,
+    /// The campaniform fields [`campaniform.*`], for the calibration.
+    pub campaniform: CampaniformParams,
+    /// `campaniform` (spikes, eqs. 4-6/4-7). `midstroke` and `demod` need the
+    /// deflection θ, which the afferent topics do not carry; they are refused.
+    pub decoder: DecoderKind,
+    /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
+    pub muscle_filter: bool,
+    /// `header.frame_id` of `/haltere/imu` (REP-145: the sensor frame).
+    pub frame_id: String,
+    /// Diagonal of `angular_velocity_covariance`, (rad/s)²; < 0: from the
+    /// calibration.
+    pub angular_velocity_variance: f64,
+    /// Copy `linear_acceleration` from the input Imu (`/fly/imu/truth`).
+    pub pass_linear_acceleration: bool,
+}
+
+impl Default for DecodingNodeParams {
+    fn default() -> Self {
+        Self {
+            haltere: HaltereParams::default(),
+            campaniform: CampaniformParams::default(),
+            decoder: DecoderKind::Campaniform,
+            muscle_filter: false,
+            frame_id: "base_link".into(),
+            angular_velocity_variance: -1.0,
+            pass_linear_acceleration: true,
+        }
+    }
+}
+
+impl NodeParams for DecodingNodeParams {
+    fn validate(&self) -> Result<(), FieldError> {
+        let nested = |prefix: &str, e: haltere_sensing::ParamError| {
+            FieldError::new(format!("{prefix}.{}", e.field), e.reason)
+        };
+        self.haltere.validate().map_err(|e| nested("haltere", e))?;
+        self.campaniform
+            .validate()
+            .map_err(|e| nested("campaniform", e))?;
+        if self.decoder != DecoderKind::Campaniform {
+            return Err(FieldError::new(
+                "decoder",
+                format!(
+                    "'{}' decodes the deflection θ, which /haltere/*/afferents does not carry; \
+                     only 'campaniform' works over the node graph (use the embedded runner for the others)",
+                    self.decoder.name()
+                ),
+            ));
+        }
+        if self.frame_id.trim().is_empty() {
+            return Err(FieldError::new("frame_id", "must not be empty (REP-145)"));
+        }
+        if !self.angular_velocity_variance.is_finite() {
+            return Err(FieldError::new(
+                "angular_velocity_variance",
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+
+    fn read_only(name: &str) -> bool {
+        // A new calibration takes seconds; these need a restart.
+        name.starts_with("haltere.")
+            || name.starts_with("campaniform.")
+            || name == "pass_linear_acceleration"
+    }
+}
+
+/// The quantisation variance of a calibration, (rad/s)²: one spike's worth
+/// of rate, squared, over 12, on every axis (the largest gain of both sides).
+fn calibration_variance(cal: &Calibration) -> f64 {
+    match cal {
+        Calibration::Campaniform(c) => {
+            let k = c
+                .sides
+                .iter()
+                .flat_map(|g| {
+                    [
+                        g.lateral_per_spike.abs(),
+                        g.yaw_per_spike_positive.abs(),
+                        g.yaw_per_spike_negative.abs(),
+                    ]
+                })
+                .fold(0.0, f64::max);
+            k * k / 12.0
+        }
+        _ => 0.0,
+    }
+}
+
+/// Afferents of one cycle waiting for the other side.
+#[derive(Default)]
+struct Pending {
+    sides: [Option<HaltereAfferents>; 2],
+}
+
+/// The decoding state: the decoder, and where the haltere clock's zero is.
+struct Decoding {
+    params: HaltereParams,
+    cal: Calibration,
+    muscle_filter: bool,
+    decoder: Box<dyn RateDecoder>,
+    origin_ns: Option<i64>,
+    last_cycle: Option<u32>,
+    pending: BTreeMap<u32, Pending>,
+}
+
+impl Decoding {
+    fn new(p: &DecodingNodeParams, cal: Calibration) -> Result<Self, String> {
+        Ok(Self {
+            params: p.haltere,
+            decoder: build_decoder(&p.haltere, &cal, None).map_err(|e| e.to_string())?,
+            cal,
+            muscle_filter: p.muscle_filter,
+            origin_ns: None,
+            last_cycle: None,
+            pending: BTreeMap::new(),
+        })
+    }
+
+    fn reset(&mut self) {
+        if let Ok(d) = build_decoder(&self.params, &self.cal, None) {
+            self.decoder = d;
+        }
+        self.origin_ns = None;
+        self.last_cycle = None;
+    }
+
+    /// Haltere time of step 0 of a message: `c·T + φ₀/ωh`.
+    fn t_h0(&self, m: &HaltereAfferents) -> f64 {
+        let mut phase0 = m.stroke_phase.first().copied().unwrap_or(0.0);
+        if phase0 > std::f64::consts::PI {
+            phase0 -= std::f64::consts::TAU; // rounding just below a cycle start
+        }
+        f64::from(m.stroke_cycle) * self.params.period() + phase0 / self.params.omega_h()
+    }
+
+    /// Adds one side's message; returns the estimates (with their sim-time
+    /// origin) of a now complete cycle, and notes about what was dropped.
+    fn push(&mut self, m: HaltereAfferents, notes: &mut Vec<String>) -> Vec<(CycleEstimate, i64)> {
+        let side = match m.side() {
+            Ok(s) => haltere_sensing::integrator::side_index(s),
+            Err(_) => return Vec::new(),
+        };
+        let cycle = m.stroke_cycle;
+        if let Some(last) = self.last_cycle {
+            if cycle <= last {
+                // The sensing node restarted (a long gap or new parameters).
+                notes.push(format!(
+                    "stroke cycle went from {last} to {cycle}: decoder restarted"
+                ));
+                self.reset();
+                self.pending.retain(|c, _| *c >= cycle);
+            }
+        }
+        self.pending.entry(cycle).or_default().sides[side] = Some(m);
+        let complete = self
+            .pending
+            .get(&cycle)
+            .is_some_and(|p| p.sides.iter().all(Option::is_some));
+        if !complete {
+            return Vec::new();
+        }
+        // Older incomplete cycles will never complete.
+        let stale: Vec<u32> = self.pending.range(..cycle).map(|(c, _)| *c).collect();
+        for c in stale {
+            self.pending.remove(&c);
+            notes.push(format!(
+                "afferents of stroke cycle {c} lost on one side: skipped"
+            ));
+        }
+        let Pending {
+            sides: [Some(r), Some(l)],
+        } = self.pending.remove(&cycle).unwrap_or_default()
+        else {
+            return Vec::new();
+        };
+        if r.len() != l.len() || (r.dt - l.dt).abs() > 1e-15 || r.header.stamp != l.header.stamp {
+            notes.push(format!(
+                "stroke cycle {cycle}: left and right afferents disagree; skipped"
+            ));
+            return Vec::new();
+        }
+        if let Some(last) = self.last_cycle {
+            if cycle != last + 1 {
+                notes.push(format!(
+                    "stroke cycles {}..{} missing: decoder restarted",
+                    last + 1,
+                    cycle - 1
+                ));
+                self.reset();
+            }
+        }
+        let t_h0 = self.t_h0(&r);
+        let origin = r.header.stamp.as_nanos() - (t_h0 * 1e9).round() as i64;
+        self.origin_ns = Some(origin);
+        self.last_cycle = Some(cycle);
+        let mut out = Vec::new();
+        for k in 0..r.len() {
+            let step = AfferentStep {
+                t_start: t_h0 + k as f64 * r.dt,
+                dt: r.dt,
+                sides: [
+                    SideSample {
+                        spikes: u32::from(r.spike_counts[k]),
+                        ..Default::default()
+                    },
+                    SideSample {
+                        spikes: u32::from(l.spike_counts[k]),
+                        ..Default::default()
+                    },
+                ],
+            };
+            if let Some(e) = self.decoder.push(&step) {
+                out.push((e, origin));
+            }
+        }
+        out
+    }
+}
+
+/// The REP-145 Imu of one estimate.
+fn imu_of(
+    e: &CycleEstimate,
+    origin_ns: i64,
+    muscle_filter: bool,
+    frame_id: &str,
+    variance: f64,
+    accel: Option<(Vector3, [f64; 9])>,
+) -> Imu {
+    let body = if muscle_filter {
+        e.body_filtered
+    } else {
+        e.body
+    };
+    let w = BodyFrd::new(body[0], body[1], body[2]);
+    let t_mid = 0.5 * (e.t_start + e.t_end);
+    let mut m = Imu {
+        header: Header::new(
+            Time::from_nanos(origin_ns + (t_mid * 1e9).round() as i64).unwrap_or_default(),
+            frame_id,
+        ),
+        angular_velocity: Vector3::from_body_frd(&w),
+        angular_velocity_covariance: [variance, 0.0, 0.0, 0.0, variance, 0.0, 0.0, 0.0, variance],
+        ..Default::default()
+    };
+    m.mark_orientation_unknown();
+    match accel {
+        Some((a, c)) => {
+            m.linear_acceleration = a;
+            m.linear_acceleration_covariance = c;
+        }
+        None => m.linear_acceleration_covariance = Imu::COVARIANCE_NOT_PROVIDED,
+    }
+    m
+}
+
+/// Recent linear accelerations of the input Imu, by stamp.
+struct AccelHistory(VecDeque<(i64, Vector3, [f64; 9])>);
+
+impl AccelHistory {
+    fn push(&mut self, t_ns: i64, a: Vector3, c: [f64; 9]) {
+        if self.0.len() == 256 {
+            self.0.pop_front();
+        }
+        self.0.push_back((t_ns, a, c));
+    }
+    fn nearest(&self, t_ns: i64) -> Option<(Vector3, [f64; 9])> {
+        self.0
+            .iter()
+            .min_by_key(|(t, ..)| (t - t_ns).unsigned_abs())
+            .map(|(_, a, c)| (*a, *c))
+    }
+}
+
+async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
+    let mut ros = RosNode::<DecodingNodeParams>::start("rate_decoding", args)?;
+    let mut params = ros.params.get();
+    let started = std::time::Instant::now();
+    let cal = calibrate(
+        params.decoder,
+        &params.haltere,
+        &params.campaniform,
+        &CalibrationSpec::default(),
+    )
+    .map_err(|e| StartError::Ros(format!("calibration failed: {e}")))?;
+    let mut variance = if params.angular_velocity_variance < 0.0 {
+        calibration_variance(&cal)
+    } else {
+        params.angular_velocity_variance
+    };
+    ros.log.info(format!(
+        "calibrated the {} decoder in {:.2} s; angular_velocity variance {variance:.3e} (rad/s)²",
+        params.decoder.name(),
+        started.elapsed().as_secs_f64()
+    ));
+    let mut decoding = Decoding::new(&params, cal).map_err(StartError::Ros)?;
+
+    let (sub_right, right_topic) = ros.subscription::<HaltereAfferents>(
+        "/haltere/right/afferents",
+        &qos::sensor_subscription(),
+    )?;
+    let (sub_left, left_topic) = ros
+        .subscription::<HaltereAfferents>("/haltere/left/afferents", &qos::sensor_subscription())?;
+    let imu_sub = if params.pass_linear_acceleration {
+        Some(ros.subscription::<Imu>("/fly/imu/truth", &qos::sensor_subscription())?)
+    } else {
+        None
+    };
+    let (imu_pub, out_topic) = ros.publisher::<Imu>("/haltere/imu", &qos::sensor_publisher())?;
+    ros.log.info(format!(
+        "decoding {right_topic} + {left_topic} into {out_topic}"
+    ));
+
+    let mut param_rx = ros.params.subscribe();
+    let shutdown = shutdown_signal().map_err(|e| StartError::Ros(format!("signals: {e}")))?;
+    tokio::pin!(shutdown);
+    let mut right = Box::pin(sub_right.async_stream());
+    let mut left = Box::pin(sub_left.async_stream());
+    let mut truth = imu_sub.as_ref().map(|(s, _)| Box::pin(s.async_stream()));
+    let mut accel = AccelHistory(VecDeque::new());
+    let mut reject_log = RateLimited::new(Duration::from_secs(2));
+    let mut note_log = RateLimited::new(Duration::from_secs(2));
+    let mut notes = Vec::new();
+    let mut published = 0u64;
+
+    loop {
+        let msg = tokio::select! {
+            sig = &mut shutdown => {
+                ros.log.info(format!("{sig}: shutting down after {published} Imu messages"));
+                break;
+            }
+            changed = param_rx.changed() => {
+                if changed.is_ok() {
+                    params = param_rx.borrow_and_update().clone();
+                    decoding.muscle_filter = params.muscle_filter;
+                    if params.angular_velocity_variance >= 0.0 {
+                        variance = params.angular_velocity_variance;
+                    } else {
+                        variance = calibration_variance(&decoding.cal);
+                    }
+                    ros.log.info(format!("parameters changed: frame_id {:?}, muscle_filter {}, variance {variance:.3e}", params.frame_id, params.muscle_filter));
+                }
+                continue;
+            }
+            Some(item) = async { match truth.as_mut() { Some(t) => t.next().await, None => std::future::pending().await } } => {
+                if let Ok((imu, _)) = item {
+                    if haltere_ros::validate::check_stamp(&imu.header.stamp).is_ok() {
+                        if let Some((a, c)) = haltere_ros::validate::imu_linear_acceleration(&imu) {
+                            accel.push(imu.header.stamp.as_nanos(), a, c);
+                        }
+                    }
+                }
+                continue;
+            }
+            Some(item) = right.next() => item,
+            Some(item) = left.next() => item,
+            else => break,
+        };
+        let m = match msg {
+            Ok((m, _)) => m,
+            Err(e) => {
+                if let Some(n) = reject_log.allow() {
+                    ros.log.warn(format!(
+                        "malformed afferents rejected: {e:?} ({n} more suppressed)"
+                    ));
+                }
+                continue;
+            }
+        };
+        if let Err(e) = m
+            .validate()
+            .map_err(|e| e.to_string())
+            .and_then(|()| {
+                haltere_ros::validate::check_stamp(&m.header.stamp).map_err(|e| e.to_string())
+            })
+            .and_then(|()| {
+                if m.stroke_phase.iter().all(|p| p.is_finite()) {
+                    Ok(())
+                } else {
+                    Err("stroke_phase is not finite".into())
+                }
+            })
+        {
+            if let Some(n) = reject_log.allow() {
+                ros.log.warn(format!(
+                    "afferents rejected: {e} ({n} more suppressed); keeping the last good state"
+                ));
+            }
+            continue;
+        }
+        let estimates = decoding.push(m, &mut notes);
+        for note in notes.drain(..) {
+            if let Some(n) = note_log.allow() {
+                ros.log.warn(format!("{note} ({n} more suppressed)"));
+            }
+        }
+        for (e, origin) in estimates {
+            let body = if decoding.muscle_filter {
+                e.body_filtered
+            } else {
+                e.body
+            };
+            if body.iter().any(|x| !x.is_finite()) {
+                if let Some(n) = reject_log.allow() {
+                    ros.log.warn(format!(
+                        "non-finite estimate for cycle {} dropped ({n} more suppressed)",
+                        e.cycle
+                    ));
+                }
+                continue;
+            }
+            let t_mid_ns = origin + (0.5 * (e.t_start + e.t_end) * 1e9).round() as i64;
+            let a = if params.pass_linear_acceleration {
+                accel.nearest(t_mid_ns)
+            } else {
+                None
+            };
+            let imu = imu_of(
+                &e,
+                origin,
+                decoding.muscle_filter,
+                &params.frame_id,
+                variance,
+                a,
+            );
+            if let Err(err) = imu_pub.async_publish(imu).await {
+                if let Some(n) = reject_log.allow() {
+                    ros.log.warn(format!(
+                        "publish /haltere/imu failed: {err:?} ({n} more suppressed)"
+                    ));
+                }
+            } else {
+                published += 1;
+            }
+        }
+    }
+    ros.shutdown();
+    Ok(())
+}
+
+fn main() {
+    run_node("rate_decoding", ABOUT, run)
+}

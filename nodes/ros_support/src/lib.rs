@@ -1,0 +1,41 @@
+//! Shared ROS 2 plumbing of the haltere nodes, on ros2-client 0.12.
+//!
+//! Every node binary of the project is a thin adapter: it declares one typed
+//! parameter struct ([`NodeParams`]), lets [`RosNode::start`] build the DDS
+//! context and node, and then only moves messages between topics and a
+//! DDS-free library. This crate holds what all of them share:
+//!
+//! * [`domain`]: `ROS_DOMAIN_ID`, read and validated (ros2-client's
+//!   `Context::new()` ignores it).
+//! * [`qos`]: the QoS presets and why they were chosen (rclpy's default
+//!   publishers *and* subscribers must connect).
+//! * [`clock`]: a `/clock` subscriber of the right type
+//!   (`rosgraph_msgs/msg/Clock`) that honours `use_sim_time` (ros2-client's
+//!   built-in one subscribes `builtin_interfaces/Time` and never matches).
+//! * [`params`]: declared, typed, validated ROS 2 parameters backed by one
+//!   serde struct per node, with defaults from a ROS 2 params YAML
+//!   (`node_name: ros__parameters: …`).
+//! * [`args`]: the `--ros-args` subset the launcher passes (`--params-file`,
+//!   `-p name:=value`, `-r from:=to`, `__node:=`, `__ns:=`).
+//! * [`shutdown`]: SIGINT/SIGTERM as a future.
+//! * [`log`]: log lines to stderr and `/rosout`, with a rate limit for
+//!   repeated rejections.
+//! * [`validate`]: checks that reject non-finite or malformed messages.
+//! * [`node`]: [`RosNode`], which ties these together.
+
+pub mod args;
+pub mod clock;
+pub mod domain;
+pub mod log;
+pub mod node;
+pub mod params;
+pub mod qos;
+pub mod shutdown;
+pub mod validate;
+
+pub use args::NodeArgs;
+pub use clock::NodeClock;
+pub use domain::domain_id_from_env;
+pub use log::{Logger, RateLimited};
+pub use node::RosNode;
+pub use params::{NodeParams, ParamHandle, ParamsError};

@@ -1,0 +1,87 @@
+//! QoS presets of the haltere nodes.
+//!
+//! ROS 2 matches a publisher with a subscription only when the offer is at
+//! least as strong as the request: a *reliable* writer serves both reliable
+//! and best-effort readers, a *best-effort* reader accepts both reliable and
+//! best-effort writers. rclpy's defaults (`create_publisher(T, topic, 10)`,
+//! `create_subscription(T, topic, cb, 10)`) are reliable, volatile,
+//! keep-last 10; `qos_profile_sensor_data` is best-effort, volatile,
+//! keep-last 5. ros2-client's own subscription default is best-effort
+//! keep-last **1**, which drops samples at 1 kHz.
+//!
+//! | preset | reliability | durability | history | matches |
+//! |---|---|---|---|---|
+//! | [`sensor_publisher`] | reliable (full window: wait 20 ms) | volatile | keep-last 10 | rclpy default *and* sensor-data subscribers |
+//! | [`sensor_subscription`] | best-effort | volatile | keep-last 100 | rclpy default *and* sensor-data publishers |
+//! | [`command_publisher`] | reliable (wait 100 ms) | volatile | keep-last 10 | rclpy default subscribers |
+//! | [`command_subscription`] | reliable | volatile | keep-last 10 | rclpy default publishers (not best-effort ones) |
+//! | [`clock_subscription`] | best-effort | volatile | keep-last 1 | any `/clock` publisher (rclpy's time source is best-effort depth 1) |
+//! | [`clock_publisher`] | reliable | volatile | keep-last 1 | rclpy's time source |
+//!
+//! So sensor streams (`/fly/imu/truth`, afferents, `/haltere/imu`) are
+//! "SensorDataQoS-compatible" on the input side and still reach an rclpy
+//! subscriber that left its QoS at the default. The deep reader history
+//! (100) keeps bursts (bag playback, a GC pause in a Python publisher) from
+//! overwriting samples before the node reads them.
+
+use std::time::Duration;
+
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::QosProfile;
+
+/// Depth of the reader history on sensor streams.
+pub const SENSOR_SUBSCRIPTION_DEPTH: usize = 100;
+
+/// Reliable, volatile, keep-last 10; a full send window waits 20 ms, then the
+/// sample is dropped (a sensor stream must not stall its producer).
+pub fn sensor_publisher() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(20)),
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// Best-effort, volatile, keep-last 100.
+pub fn sensor_subscription() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast {
+            depth: SENSOR_SUBSCRIPTION_DEPTH,
+        })
+}
+
+/// Reliable, volatile, keep-last 10, waiting up to 100 ms on a full window.
+pub fn command_publisher() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(100)),
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// Reliable, volatile, keep-last 10 (rclpy's default).
+pub fn command_subscription() -> QosProfile {
+    command_publisher()
+}
+
+/// Best-effort, volatile, keep-last 1.
+pub fn clock_subscription() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// Reliable, volatile, keep-last 1.
+pub fn clock_publisher() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(10)),
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+}
