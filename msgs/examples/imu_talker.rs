@@ -135,7 +135,10 @@ async fn main() -> anyhow::Result<()> {
             when_full: WhenFull::Wait(Duration::from_millis(100)),
         })
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 });
+        // Deep enough to hold every sample until the reader has acknowledged
+        // it: with keep-last 10 a reader starved for 10 periods (seen under a
+        // loaded CI machine) NACKs samples the writer has already replaced.
+        .history(History::KeepLast { depth: 100 });
     let topic = node.create_topic(&Name::parse(&args.topic)?, Imu::message_type_name(), &qos)?;
     let publisher = node.create_publisher::<Imu>(&topic, None)?;
 
