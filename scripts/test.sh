@@ -5,4 +5,4 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 scripts/setup_python.sh
-cargo test --workspace "$@"
+cargo test --workspace --no-fail-fast "$@"
