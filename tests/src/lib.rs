@@ -1,0 +1,214 @@
+//! Helpers of the system tests: the Python venv, the node binaries, a running
+//! gyro graph, and the embedded (DDS-free) gyro pipeline the graph must
+//! reproduce.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use haltere_frames::BodyFrd;
+use haltere_msgs::Vector3;
+use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
+use haltere_sensing::streaming::{RateSample, RateStream, StreamParams};
+use haltere_sensing::HaltereParams;
+use rate_decoding::{
+    build_decoder, calibrate, AfferentStep, CalibrationSpec, DecoderKind, SideSample,
+};
+
+/// The repository root (this package is `tests/` inside it).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
+}
+
+/// The venv's Python; panics with what to do when it is missing, so the
+/// tests fail (never skip) without real ROS 2.
+pub fn venv_python() -> PathBuf {
+    let python = repo_root().join(".venv").join("bin").join("python");
+    assert!(
+        python.exists(),
+        "the Python venv with real rclpy is missing ({} not found).\n\
+         Create it with:  scripts/setup_python.sh   (from the repository root)",
+        python.display()
+    );
+    python
+}
+
+/// `python tests/py/SCRIPT ARGS...` with `scripts/ros_env.sh` sourced, under
+/// `timeout -k 5 TIMEOUT_S`, on `domain`.
+pub fn python(timeout_s: u32, script: &str, args: &[&str], domain: u16) -> Command {
+    let py = venv_python();
+    let mut cmd = Command::new("bash");
+    cmd.arg("-c")
+        .arg(r#"source "$1" && shift && exec timeout -k 5 "$@""#)
+        .arg("bash")
+        .arg(repo_root().join("scripts").join("ros_env.sh"))
+        .arg(timeout_s.to_string())
+        .arg(py)
+        .arg(repo_root().join("tests").join("py").join(script))
+        .args(args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .env("PYTHONUNBUFFERED", "1");
+    cmd
+}
+
+/// Builds the node binaries (a no-op when up to date) and returns the
+/// directory that holds them.
+pub fn node_bin_dir() -> PathBuf {
+    static ONCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    ONCE.get_or_init(|| {
+        let exe = std::env::current_exe().unwrap();
+        let profile_dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
+        let target_dir = profile_dir.parent().unwrap().to_path_buf();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args([
+                "build",
+                "--quiet",
+                "-p",
+                "haltere_sensing",
+                "-p",
+                "rate_decoding",
+                "--bins",
+            ])
+            .args(["--profile", "test", "--target-dir"])
+            .arg(&target_dir)
+            .status()
+            .expect("run cargo build for the node binaries");
+        assert!(status.success(), "building the node binaries failed");
+        profile_dir
+    })
+    .clone()
+}
+
+/// The two gyro nodes, running on one domain; SIGINT and reaped on drop.
+pub struct Graph {
+    children: Vec<(String, Child)>,
+}
+
+impl Graph {
+    /// Starts `haltere_sensing` and `rate_decoding` with the committed params
+    /// file, plus `extra` arguments for both.
+    pub fn start(domain: u16, extra: &[&str]) -> Graph {
+        let dir = node_bin_dir();
+        let params = repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
+        let mut children = Vec::new();
+        for name in ["haltere_sensing", "rate_decoding"] {
+            let child = Command::new(dir.join(name))
+                .arg("--ros-args")
+                .arg("--params-file")
+                .arg(&params)
+                .args(extra)
+                .env("ROS_DOMAIN_ID", domain.to_string())
+                .stdin(Stdio::null())
+                .spawn()
+                .unwrap_or_else(|e| panic!("start {name}: {e}"));
+            children.push((name.to_owned(), child));
+        }
+        Graph { children }
+    }
+
+    /// Sends SIGINT to every node and waits (5 s at most) for clean exits;
+    /// returns the exit codes.
+    pub fn stop(&mut self) -> Vec<(String, Option<i32>)> {
+        for (_, c) in &self.children {
+            unsafe {
+                libc::kill(c.id() as i32, libc::SIGINT);
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut out = Vec::new();
+        for (name, c) in &mut self.children {
+            let code = loop {
+                if let Some(s) = c.try_wait().unwrap() {
+                    break s.code();
+                }
+                if Instant::now() > deadline {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    break None;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            };
+            out.push((name.clone(), code));
+        }
+        self.children.clear();
+        out
+    }
+}
+
+impl Drop for Graph {
+    fn drop(&mut self) {
+        if !self.children.is_empty() {
+            self.stop();
+        }
+    }
+}
+
+/// One `/haltere/imu` output: stamp (ns) and angular velocity (FLU, rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GyroOut {
+    pub stamp_ns: i64,
+    pub w_flu: [f64; 3],
+}
+
+/// The embedded gyro pipeline with the default parameters (those of the
+/// committed params file): the same library calls the two nodes make
+/// (streaming integration, campaniform fields, calibrated spike decoder),
+/// without DDS or messages. Input: `(stamp ns, angular velocity FLU)`.
+pub fn embedded_gyro(samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
+    let p = HaltereParams::default();
+    let field = CampaniformParams::default();
+    let cal = calibrate(
+        DecoderKind::Campaniform,
+        &p,
+        &field,
+        &CalibrationSpec::default(),
+    )
+    .unwrap();
+    let mut decoder = build_decoder(&p, &cal, None).unwrap();
+    let mut stream = RateStream::new(p, StreamParams::default()).unwrap();
+    let mut fields = CampaniformPair::new(&field).unwrap();
+    let mut out = Vec::new();
+    for &(t_ns, w) in samples {
+        let v = Vector3 {
+            x: w[0],
+            y: w[1],
+            z: w[2],
+        };
+        let mut estimates = Vec::new();
+        stream
+            .push(
+                RateSample {
+                    t_ns,
+                    w: v.to_body_frd(),
+                },
+                |s| {
+                    let spikes = fields.step([s.end[0].theta, s.end[1].theta]);
+                    let step = AfferentStep {
+                        t_start: s.t_start,
+                        dt: s.dt,
+                        sides: [0, 1].map(|i| SideSample {
+                            spikes: spikes[i],
+                            start: s.start[i],
+                            end: s.end[i],
+                        }),
+                    };
+                    estimates.extend(decoder.push(&step));
+                },
+            )
+            .unwrap();
+        let origin = stream.origin_ns().unwrap();
+        for e in estimates {
+            let w = Vector3::from_body_frd(&BodyFrd::new(e.body[0], e.body[1], e.body[2]));
+            out.push(GyroOut {
+                stamp_ns: origin + (0.5 * (e.t_start + e.t_end) * 1e9).round() as i64,
+                w_flu: [w.x, w.y, w.z],
+            });
+        }
+    }
+    out
+}

@@ -1,0 +1,245 @@
+//! The haltere gyro graph (both node processes, real DDS) against real ROS 2
+//! peers: rclpy (Kilted, Fast DDS) and a plain Cyclone DDS participant.
+//! Each test has its own ROS_DOMAIN_ID (80–119 belong to these tests).
+//!
+//! Needs the venv: `scripts/setup_python.sh`.
+
+use std::process::Stdio;
+use std::time::Instant;
+
+use haltere_system_tests::{embedded_gyro, python, Graph};
+use serde_json::Value;
+
+fn read_json(path: &std::path::Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("haltere_system_tests_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn assert_clean_exit(graph: &mut Graph) {
+    for (name, code) in graph.stop() {
+        assert_eq!(code, Some(0), "{name} did not exit cleanly on SIGINT");
+    }
+}
+
+/// (a) rclpy publishes truth Imu at 1 kHz (constant rates for 0.3 s, then
+/// the Ch. 4 case for 0.2 s) and receives `/haltere/imu`; every decoded rate
+/// equals the embedded pipeline's for the same samples.
+#[test]
+fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
+    let started = Instant::now();
+    let mut graph = Graph::start(80, &[]);
+    let out = tmp("feed.json");
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "0.3", "0.2"],
+        80,
+    )
+    .status()
+    .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    let v = read_json(&out);
+    let sent: Vec<(i64, [f64; 3])> = v["sent"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let w = s["w"].as_array().unwrap();
+            (
+                s["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
+            )
+        })
+        .collect();
+    let received = v["received"].as_array().unwrap();
+    let expected = embedded_gyro(&sent);
+    eprintln!(
+        "sent {}, received {}, embedded {} ({:?})",
+        sent.len(),
+        received.len(),
+        expected.len(),
+        started.elapsed()
+    );
+    // 0.5 s = 100 stroke cycles; the embedded run may close one or two more
+    // at the end (the node publishes a cycle's afferents when the next starts).
+    assert!(
+        received.len() >= 95 && received.len() <= expected.len(),
+        "{} vs {}",
+        received.len(),
+        expected.len()
+    );
+    for (i, (r, e)) in received.iter().zip(&expected).enumerate() {
+        let stamp = r["stamp_ns"].as_i64().unwrap();
+        assert!(
+            (stamp - e.stamp_ns).abs() <= 1_000,
+            "output {i}: stamp {stamp} vs {}",
+            e.stamp_ns
+        );
+        let w: Vec<f64> = r["w"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        for k in 0..3 {
+            assert!(
+                (w[k] - e.w_flu[k]).abs() < 1e-9,
+                "output {i} axis {k}: {} vs {}",
+                w[k],
+                e.w_flu[k]
+            );
+        }
+        assert_eq!(r["frame_id"], "base_link");
+        assert_eq!(r["orientation_cov0"].as_f64(), Some(-1.0));
+        assert!(r["w_cov"][0].as_f64().unwrap() > 0.0);
+        assert_eq!(
+            r["a"][2].as_f64(),
+            Some(9.80665),
+            "linear acceleration passed through"
+        );
+    }
+    // The constant part is decoded to the right sign on every axis.
+    let first = &expected[20].w_flu;
+    assert!(
+        first[0] > 0.0 && first[1] > 0.0 && first[2] < 0.0,
+        "{first:?}"
+    );
+}
+
+/// (b) rclpy's graph API sees our nodes, topics and their types.
+#[test]
+fn rclpy_graph_api_sees_nodes_topics_and_types() {
+    let mut graph = Graph::start(81, &[]);
+    let out = tmp("graph.json");
+    let status = python(60, "gyro_peer.py", &["graph", out.to_str().unwrap()], 81)
+        .status()
+        .unwrap();
+    assert_clean_exit(&mut graph);
+    let v = read_json(&out);
+    assert!(status.success(), "graph incomplete: {v}");
+    let topics = &v["topics"];
+    assert!(topics["/haltere/imu"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|t| t == "sensor_msgs/msg/Imu"));
+    assert!(topics["/haltere/left/afferents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|t| t == "haltere_msgs/msg/HaltereAfferents"));
+}
+
+/// (c) rclpy lists, gets and sets our parameters; invalid values are refused
+/// with a reason and change nothing.
+#[test]
+fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
+    let mut graph = Graph::start(82, &[]);
+    let out = tmp("params.json");
+    let status = python(90, "gyro_peer.py", &["params", out.to_str().unwrap()], 82)
+        .status()
+        .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy parameter client failed");
+    let v = read_json(&out);
+    let names: Vec<&str> = v["haltere_sensing"]["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    for want in [
+        "haltere.beat_freq_hz",
+        "haltere.dt",
+        "campaniform.count",
+        "stream.max_interp_gap",
+        "publish_state",
+        "use_sim_time",
+    ] {
+        assert!(names.contains(&want), "{want} not in {names:?}");
+    }
+    let names: Vec<&str> = v["rate_decoding"]["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    for want in [
+        "decoder",
+        "frame_id",
+        "angular_velocity_variance",
+        "haltere.natural_freq_hz",
+    ] {
+        assert!(names.contains(&want), "{want} not in {names:?}");
+    }
+    assert_eq!(
+        v["sensing_get"],
+        serde_json::json!([200.0, "nonlinear", 110, false])
+    );
+    assert_eq!(v["set_valid"]["successful"], true);
+    assert_eq!(v["after_valid"], serde_json::json!([380.0]));
+    for bad in [
+        "set_negative",
+        "set_bad_enum",
+        "set_wrong_type",
+        "set_zero_count",
+        "set_bad_decoder",
+    ] {
+        assert_eq!(v[bad]["successful"], false, "{bad}: {}", v[bad]);
+        assert!(
+            !v[bad]["reason"].as_str().unwrap().is_empty(),
+            "{bad} has no reason"
+        );
+    }
+    assert!(
+        v["set_negative"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("natural_freq_hz"),
+        "{}",
+        v["set_negative"]
+    );
+    assert_eq!(
+        v["after_invalid"],
+        serde_json::json!([380.0, "nonlinear", 110])
+    );
+    assert_eq!(v["set_frame_id"]["successful"], true);
+    assert_eq!(
+        v["decoder_after"],
+        serde_json::json!(["imu_link", "campaniform"])
+    );
+}
+
+/// (d) A plain Cyclone DDS participant (no ROS) receives `/haltere/imu`.
+#[test]
+fn cyclone_dds_participant_receives_haltere_imu() {
+    let mut graph = Graph::start(83, &[]);
+    let cyclone = python(60, "cyclone_imu_reader.py", &["20", "45"], 83)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = tmp("feed_cyclone.json");
+    let feed = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "1.0", "0.0"],
+        83,
+    )
+    .status()
+    .unwrap();
+    let cyclone = cyclone.wait_with_output().unwrap();
+    assert_clean_exit(&mut graph);
+    let text = String::from_utf8_lossy(&cyclone.stdout);
+    eprintln!("{text}");
+    assert!(feed.success(), "the rclpy feeder failed");
+    assert!(
+        cyclone.status.success(),
+        "the Cyclone DDS reader failed:\n{text}"
+    );
+}
