@@ -87,12 +87,10 @@ fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
             .iter()
             .map(|x| x.as_f64().unwrap())
             .collect();
-        for k in 0..3 {
+        for (k, (got, want)) in w.iter().zip(&e.w_flu).enumerate() {
             assert!(
-                (w[k] - e.w_flu[k]).abs() < 1e-9,
-                "output {i} axis {k}: {} vs {}",
-                w[k],
-                e.w_flu[k]
+                (got - want).abs() < 1e-9,
+                "output {i} axis {k}: {got} vs {want}"
             );
         }
         assert_eq!(r["frame_id"], "base_link");
