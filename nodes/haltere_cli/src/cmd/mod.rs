@@ -2,6 +2,7 @@
 
 mod compare_models;
 mod error_map;
+mod launch;
 mod trajectory;
 
 use crate::output::CliResult;
@@ -15,6 +16,8 @@ pub enum Command {
     CompareModels(compare_models::CompareArgs),
     /// Decoupling error over a pitch × yaw grid, Figs. 3-10 and 3-11
     ErrorMap(error_map::ErrorMapArgs),
+    /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
+    Launch(launch::LaunchArgs),
 }
 
 pub fn run(command: Command) -> CliResult {
@@ -22,5 +25,6 @@ pub fn run(command: Command) -> CliResult {
         Command::Trajectory(a) => trajectory::run(a),
         Command::CompareModels(a) => compare_models::run(a),
         Command::ErrorMap(a) => error_map::run(a),
+        Command::Launch(a) => launch::run(a),
     }
 }
