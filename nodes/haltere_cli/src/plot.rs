@@ -304,3 +304,140 @@ fn diverging(u: f64) -> RGBColor {
     let t = u.abs();
     RGBColor(lerp(247.0, r, t), lerp(247.0, g, t), lerp(247.0, b, t))
 }
+
+// ---- Chapter 5 figures (flight, campaign) ----
+
+/// One filled circle in data coordinates (a cylinder seen from above).
+pub struct Disc {
+    pub x: f64,
+    pub y: f64,
+    pub r: f64,
+}
+
+/// A map view (Fig. 5-3): `x` horizontal, `y` vertical, equal scales, over
+/// `[0, x_max] × [0, y_max]`, with grey discs, paths and labelled markers.
+pub fn top_view(
+    path: &Path,
+    axes: &Axes,
+    (x_max, y_max): (f64, f64),
+    discs: &[Disc],
+    paths: &[Series],
+    markers: &[(&str, (f64, f64), RGBColor)],
+) -> Result<()> {
+    let scale = 52.0;
+    let w = (x_max * scale) as u32 + 150;
+    let h = (y_max * scale) as u32 + 110;
+    let root = new_png(path, (w, h))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(axes.title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(axes.x)
+        .y_desc(axes.y)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .draw_series(discs.iter().map(|d| {
+            let pts: Vec<(f64, f64)> = (0..48)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / 48.0;
+                    (d.x + d.r * a.cos(), d.y + d.r * a.sin())
+                })
+                .collect();
+            Polygon::new(pts, RGBColor(150, 150, 150).filled())
+        }))
+        .map_err(|e| anyhow!("{e}"))?;
+    for s in paths {
+        let style = ShapeStyle::from(s.color).stroke_width(s.width);
+        let drawn = chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), style))
+            .map_err(|e| anyhow!("{e}"))?;
+        if !s.label.is_empty() {
+            let color = s.color;
+            drawn.label(s.label.clone()).legend(move |(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 20, y)],
+                    ShapeStyle::from(color).stroke_width(3),
+                )
+            });
+        }
+    }
+    for (label, p, color) in markers {
+        let color = *color;
+        chart
+            .draw_series(std::iter::once(Circle::new(*p, 7, color.filled())))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(label.to_string())
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Overlaid step histograms of several samples over a shared set of `bins`
+/// equal bins (counts on the y axis); non-finite values are skipped.
+pub fn histograms(
+    path: &Path,
+    axes: &Axes,
+    groups: &[(String, Vec<f64>, RGBColor)],
+    bins: usize,
+) -> Result<()> {
+    let vals = || {
+        groups
+            .iter()
+            .flat_map(|g| g.1.iter().copied())
+            .filter(|v| v.is_finite())
+    };
+    let lo = vals().fold(f64::INFINITY, f64::min);
+    let hi = vals().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() && hi > lo {
+        (lo, hi)
+    } else if lo.is_finite() {
+        (lo - 0.5, lo + 0.5)
+    } else {
+        (0.0, 1.0)
+    };
+    let bins = bins.max(1);
+    let width = (hi - lo) / bins as f64;
+    let series: Vec<Series> = groups
+        .iter()
+        .map(|(label, v, color)| {
+            let mut counts = vec![0usize; bins];
+            for x in v.iter().filter(|x| x.is_finite()) {
+                let i = (((x - lo) / width) as usize).min(bins - 1);
+                counts[i] += 1;
+            }
+            let mut pts = vec![(lo, 0.0)];
+            for (i, c) in counts.iter().enumerate() {
+                let x0 = lo + i as f64 * width;
+                pts.push((x0, *c as f64));
+                pts.push((x0 + width, *c as f64));
+            }
+            pts.push((hi, 0.0));
+            Series::line(
+                format!(
+                    "{label} (n = {})",
+                    v.iter().filter(|x| x.is_finite()).count()
+                ),
+                pts,
+                *color,
+            )
+        })
+        .collect();
+    line_chart(path, axes, &series)
+}

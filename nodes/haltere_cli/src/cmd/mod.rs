@@ -1,11 +1,15 @@
 //! One module per subcommand.
 
 mod compare_models;
-mod datasheet;
-mod decode;
 mod error_map;
 mod launch;
 mod trajectory;
+// Chapter 5 (closed-loop flight)
+mod campaign;
+mod compare;
+mod fly;
+mod params;
+mod stability;
 
 use crate::output::CliResult;
 use clap::Subcommand;
@@ -18,21 +22,30 @@ pub enum Command {
     CompareModels(compare_models::CompareArgs),
     /// Decoupling error over a pitch × yaw grid, Figs. 3-10 and 3-11
     ErrorMap(error_map::ErrorMapArgs),
-    /// Ch. 4 sensing chain: campaniform encoding and rate decoding, Figs. 4-4 and 4-6 to 4-8
-    Decode(decode::DecodeArgs),
-    /// Haltere gyro datasheet (range, scale factor, linearity, cross-axis, resolution, bandwidth, latency, noise)
-    Datasheet(datasheet::DatasheetArgs),
     /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
     Launch(launch::LaunchArgs),
+    /// Closed-loop flight through a random obstacle arena (Ch. 5): Figs. 5-3, 5-6 to 5-8, 5-10, summary.json
+    Fly(fly::FlyArgs),
+    /// One scenario with haltere, true and no rate feedback, overlaid (Fig. 5-9)
+    Compare(compare::CompareArgs),
+    /// Many random arenas per feedback mode: success rates with confidence intervals, histograms
+    Campaign(campaign::CampaignArgs),
+    /// Lyapunov cross-coupling bound c/k < 0.5 (§5.3.1) against simulation, with and without drag
+    Stability(stability::StabilityArgs),
+    /// Derived parameters of Table 5-2, computed from Table 5-1 (SI)
+    Params(params::ParamsArgs),
 }
 
 pub fn run(command: Command) -> CliResult {
     match command {
+        Command::Fly(a) => fly::run(a),
+        Command::Compare(a) => compare::run(a),
+        Command::Campaign(a) => campaign::run(a),
+        Command::Stability(a) => stability::run(a),
+        Command::Params(a) => params::run(a),
         Command::Trajectory(a) => trajectory::run(a),
         Command::CompareModels(a) => compare_models::run(a),
         Command::ErrorMap(a) => error_map::run(a),
-        Command::Decode(a) => decode::run_cmd(a),
-        Command::Datasheet(a) => datasheet::run_cmd(a),
         Command::Launch(a) => launch::run(a),
     }
 }

@@ -1,0 +1,24 @@
+//! Embedded closed-loop runner of Ch. 5 (DESIGN.md "Embedded runner").
+//!
+//! * [`runner`]: [`fly`] one scenario — 6DOF plant (`fly_plant`), haltere
+//!   pair and decoder ([`sensing`]), behaviour (`behaviour`), attitude control
+//!   and allocation (`flight_control`) — deterministically, with a
+//!   divergence diagnostic instead of panics.
+//! * [`summary`]: `summary.json`, haltere rate error, saccade detection and the
+//!   comparison with Table 5-1.
+//! * [`campaign`]: many random arenas × feedback modes, in parallel, with
+//!   success rates and confidence intervals.
+//!
+//! The runner is its own crate (not part of `flight_control`) so that the
+//! control library stays free of the sensing pipeline and the plant stepping.
+
+pub mod campaign;
+pub mod runner;
+pub mod sensing;
+pub mod summary;
+
+pub use runner::{
+    fly, fly_with_calibration, FeedbackMode, Flight, HaltereCalibration, Outcome, Sample,
+    SimConfig, SimError,
+};
+pub use summary::{compare_saccades, Saccade, SaccadeComparison, SaccadeDetector, Summary};

@@ -1,0 +1,323 @@
+//! What a flight is reduced to: `summary.json` (the fields issue 5 lists),
+//! the haltere rate error and the saccades, compared with Table 5-1.
+
+use serde::{Deserialize, Serialize};
+
+use crate::runner::{Flight, Outcome, Sample};
+
+/// One value per body axis (FRD roll, pitch, yaw).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Axes {
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+}
+
+impl Axes {
+    fn from(a: [f64; 3]) -> Self {
+        Self {
+            roll: a[0],
+            pitch: a[1],
+            yaw: a[2],
+        }
+    }
+    pub fn as_array(&self) -> [f64; 3] {
+        [self.roll, self.pitch, self.yaw]
+    }
+}
+
+/// Haltere estimate against truth over the flight.
+///
+/// Samples are taken every recorded step once the decoder has produced an
+/// estimate and `warmup_s` has passed. `rms_rad_s` = RMS of (estimate − truth)
+/// per axis; `relative` = that RMS divided by the RMS of the true rate on the
+/// same axis. `relative_dynamic` restricts both to samples where the true
+/// |ω| exceeds 50 °/s, the level below which Hengstenberg found the halteres
+/// ineffective (§5.4). The estimate is the one held since the last stroke
+/// cycle, so the error includes up to one cycle of delay.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct RateError {
+    pub rms_rad_s: Axes,
+    pub relative: Axes,
+}
+
+/// Extra rate-error statistics (kept out of `summary.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct RateErrorDetail {
+    pub samples: usize,
+    /// Relative error over samples with |ω| > 50 °/s, per axis.
+    pub relative_dynamic: Axes,
+    /// Vector form over all samples: RMS‖ω̂ − ω‖ / RMS‖ω‖.
+    pub relative_vector: f64,
+    /// Vector form over samples with |ω| > 50 °/s.
+    pub relative_vector_dynamic: f64,
+    pub dynamic_samples: usize,
+}
+
+/// Computes the haltere rate error of a flight (see [`RateError`]).
+pub fn rate_error(samples: &[Sample], warmup_s: f64) -> (RateError, RateErrorDetail) {
+    let thr = 50f64.to_radians();
+    let mut se = [0.0; 3];
+    let mut st = [0.0; 3];
+    let mut sed = [0.0; 3];
+    let mut std_ = [0.0; 3];
+    let (mut n, mut nd) = (0usize, 0usize);
+    for s in samples.iter().filter(|s| s.t >= warmup_s) {
+        if s.rate_haltere_rad_s.iter().any(|v| !v.is_finite()) {
+            continue;
+        }
+        let w = s.rate_true_rad_s;
+        let norm = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        n += 1;
+        let dynamic = norm > thr;
+        nd += usize::from(dynamic);
+        for i in 0..3 {
+            let e = s.rate_haltere_rad_s[i] - w[i];
+            se[i] += e * e;
+            st[i] += w[i] * w[i];
+            if dynamic {
+                sed[i] += e * e;
+                std_[i] += w[i] * w[i];
+            }
+        }
+    }
+    let ratio = |a: f64, b: f64| if b > 0.0 { (a / b).sqrt() } else { f64::NAN };
+    let nn = n.max(1) as f64;
+    let err = RateError {
+        rms_rad_s: Axes::from(se.map(|v| (v / nn).sqrt())),
+        relative: Axes::from([0, 1, 2].map(|i| ratio(se[i], st[i]))),
+    };
+    let detail = RateErrorDetail {
+        samples: n,
+        relative_dynamic: Axes::from([0, 1, 2].map(|i| ratio(sed[i], std_[i]))),
+        relative_vector: ratio(se.iter().sum(), st.iter().sum()),
+        relative_vector_dynamic: ratio(sed.iter().sum(), std_.iter().sum()),
+        dynamic_samples: nd,
+    };
+    (err, detail)
+}
+
+/// One detected saccade.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Saccade {
+    /// Start time, s.
+    pub start_s: f64,
+    /// Largest |ψ̇| (heading rate about the world vertical), rad/s.
+    pub peak_yaw_rate_rad_s: f64,
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Heading change over the saccade (signed, unwrapped), rad.
+    pub heading_change_rad: f64,
+    /// Largest |ψ̈|, rad/s² (finite differences of the recorded ψ̇).
+    pub peak_yaw_accel_rad_s2: f64,
+}
+
+/// Saccade detection on the heading rate `ψ̇ = (q sin φ + r cos φ)/cos θ`:
+/// a saccade starts where |ψ̇| rises above `on_rad_s` and extends both ways
+/// to where it falls below `off_rad_s`. Defaults 150 °/s and 40 °/s
+/// (Schilstra and van Hateren's saccades peak at up to 2000 °/s; between
+/// saccades the heading is nearly constant).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SaccadeDetector {
+    pub on_rad_s: f64,
+    pub off_rad_s: f64,
+}
+
+impl Default for SaccadeDetector {
+    fn default() -> Self {
+        Self {
+            on_rad_s: 150f64.to_radians(),
+            off_rad_s: 40f64.to_radians(),
+        }
+    }
+}
+
+/// Heading rate about the world vertical of one sample, rad/s (NED, ψ̇ > 0 turns right).
+pub fn heading_rate(s: &Sample) -> f64 {
+    let [phi, theta, _] = s.euler_rad;
+    let [_, q, r] = s.rate_true_rad_s;
+    (q * phi.sin() + r * phi.cos()) / theta.cos().max(1e-6)
+}
+
+impl SaccadeDetector {
+    pub fn detect(&self, samples: &[Sample]) -> Vec<Saccade> {
+        let rate: Vec<f64> = samples.iter().map(heading_rate).collect();
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < rate.len() {
+            if rate[i].abs() <= self.on_rad_s {
+                i += 1;
+                continue;
+            }
+            let sign = rate[i].signum();
+            let mut a = i;
+            while a > 0 && rate[a - 1] * sign > self.off_rad_s {
+                a -= 1;
+            }
+            let mut b = i;
+            while b + 1 < rate.len() && rate[b + 1] * sign > self.off_rad_s {
+                b += 1;
+            }
+            let mut heading = 0.0;
+            let mut peak: f64 = 0.0;
+            let mut peak_acc: f64 = 0.0;
+            for k in a..=b {
+                peak = peak.max(rate[k].abs());
+                if k > a {
+                    let dt = samples[k].t - samples[k - 1].t;
+                    heading += 0.5 * (rate[k] + rate[k - 1]) * dt;
+                    if dt > 0.0 {
+                        peak_acc = peak_acc.max(((rate[k] - rate[k - 1]) / dt).abs());
+                    }
+                }
+            }
+            out.push(Saccade {
+                start_s: samples[a].t,
+                peak_yaw_rate_rad_s: peak,
+                duration_s: samples[b].t - samples[a].t,
+                heading_change_rad: heading,
+                peak_yaw_accel_rad_s2: peak_acc,
+            });
+            i = b + 1;
+        }
+        out
+    }
+}
+
+/// The `saccades` field of `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Saccades {
+    pub count: usize,
+    pub list: Vec<Saccade>,
+}
+
+/// `summary.json`: exactly the fields issue 5 lists, plus the divergence
+/// diagnostic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub reached_target: bool,
+    /// Time from the start of the run to reaching the target, s (null if not reached).
+    pub time_to_target_s: Option<f64>,
+    pub collided: bool,
+    pub left_arena: bool,
+    /// Smallest surface clearance to any cylinder over the flight, m.
+    pub min_obstacle_clearance_m: f64,
+    /// Largest |ω| of the true body rate, rad/s.
+    pub max_body_rate_rad_s: f64,
+    pub haltere_rate_error: RateError,
+    pub saccades: Saccades,
+    pub diverged: bool,
+    /// When the run diverged, s (null otherwise).
+    pub diverged_at_s: Option<f64>,
+    /// What diverged (null otherwise).
+    pub diverged_reason: Option<String>,
+}
+
+/// Saccade statistics set against Table 5-1 (Schilstra and van Hateren).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SaccadeComparison {
+    pub count: usize,
+    pub median_heading_change_deg: f64,
+    pub max_heading_change_deg: f64,
+    pub median_duration_ms: f64,
+    pub median_peak_yaw_rate_deg_s: f64,
+    pub max_peak_yaw_rate_deg_s: f64,
+    pub max_peak_yaw_accel_deg_s2: f64,
+    /// Fractions meeting each Table 5-1 figure: angle < 50°, duration 20–30 ms,
+    /// peak rate ≤ 2000 °/s, peak acceleration ≤ 1.2e5 °/s².
+    pub fraction_angle_below_50_deg: f64,
+    pub fraction_duration_20_30_ms: f64,
+    pub fraction_rate_below_2000_deg_s: f64,
+    pub fraction_accel_below_1_2e5_deg_s2: f64,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Compares detected saccades with Table 5-1.
+pub fn compare_saccades(list: &[Saccade]) -> SaccadeComparison {
+    let n = list.len();
+    if n == 0 {
+        return SaccadeComparison::default();
+    }
+    let frac =
+        |f: &dyn Fn(&Saccade) -> bool| list.iter().filter(|s| f(s)).count() as f64 / n as f64;
+    let deg = |r: f64| r.to_degrees();
+    SaccadeComparison {
+        count: n,
+        median_heading_change_deg: median(
+            list.iter()
+                .map(|s| deg(s.heading_change_rad.abs()))
+                .collect(),
+        ),
+        max_heading_change_deg: list
+            .iter()
+            .map(|s| deg(s.heading_change_rad.abs()))
+            .fold(0.0, f64::max),
+        median_duration_ms: median(list.iter().map(|s| 1e3 * s.duration_s).collect()),
+        median_peak_yaw_rate_deg_s: median(
+            list.iter().map(|s| deg(s.peak_yaw_rate_rad_s)).collect(),
+        ),
+        max_peak_yaw_rate_deg_s: list
+            .iter()
+            .map(|s| deg(s.peak_yaw_rate_rad_s))
+            .fold(0.0, f64::max),
+        max_peak_yaw_accel_deg_s2: list
+            .iter()
+            .map(|s| deg(s.peak_yaw_accel_rad_s2))
+            .fold(0.0, f64::max),
+        fraction_angle_below_50_deg: frac(&|s| deg(s.heading_change_rad.abs()) < 50.0),
+        fraction_duration_20_30_ms: frac(&|s| (0.020..=0.030).contains(&s.duration_s)),
+        fraction_rate_below_2000_deg_s: frac(&|s| deg(s.peak_yaw_rate_rad_s) <= 2000.0),
+        fraction_accel_below_1_2e5_deg_s2: frac(&|s| deg(s.peak_yaw_accel_rad_s2) <= 1.2e5),
+    }
+}
+
+impl Flight {
+    /// Reduces the flight to its summary (rate error after a 0.1 s warm-up).
+    pub fn summary(&self) -> Summary {
+        let (err, _) = rate_error(&self.samples, 0.1);
+        let list = SaccadeDetector::default().detect(&self.samples);
+        let (diverged, at, reason) = match &self.outcome {
+            Outcome::Diverged { reason } => (true, Some(self.end_time_s), Some(reason.clone())),
+            _ => (false, None, None),
+        };
+        Summary {
+            reached_target: self.outcome == Outcome::ReachedTarget,
+            time_to_target_s: (self.outcome == Outcome::ReachedTarget).then_some(self.end_time_s),
+            collided: matches!(self.outcome, Outcome::Collided { .. }),
+            left_arena: matches!(self.outcome, Outcome::LeftArena { .. }),
+            min_obstacle_clearance_m: self
+                .samples
+                .iter()
+                .map(|s| s.clearance_m)
+                .fold(f64::INFINITY, f64::min),
+            max_body_rate_rad_s: self
+                .samples
+                .iter()
+                .map(|s| {
+                    let w = s.rate_true_rad_s;
+                    (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt()
+                })
+                .fold(0.0, f64::max),
+            haltere_rate_error: err,
+            saccades: Saccades {
+                count: list.len(),
+                list,
+            },
+            diverged,
+            diverged_at_s: at,
+            diverged_reason: reason,
+        }
+    }
+}
