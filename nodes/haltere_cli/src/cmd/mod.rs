@@ -1,6 +1,8 @@
 //! One module per subcommand.
 
 mod compare_models;
+mod datasheet;
+mod decode;
 mod error_map;
 mod launch;
 mod trajectory;
@@ -24,6 +26,10 @@ pub enum Command {
     ErrorMap(error_map::ErrorMapArgs),
     /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
     Launch(launch::LaunchArgs),
+    /// Ch. 4 sensing chain: campaniform encoding and rate decoding, Figs. 4-4 and 4-6 to 4-8
+    Decode(decode::DecodeArgs),
+    /// Haltere gyro datasheet (range, scale factor, linearity, cross-axis, resolution, bandwidth, latency, noise)
+    Datasheet(datasheet::DatasheetArgs),
     /// Closed-loop flight through a random obstacle arena (Ch. 5): Figs. 5-3, 5-6 to 5-8, 5-10, summary.json
     Fly(fly::FlyArgs),
     /// One scenario with haltere, true and no rate feedback, overlaid (Fig. 5-9)
@@ -47,5 +53,7 @@ pub fn run(command: Command) -> CliResult {
         Command::CompareModels(a) => compare_models::run(a),
         Command::ErrorMap(a) => error_map::run(a),
         Command::Launch(a) => launch::run(a),
+        Command::Decode(a) => decode::run_cmd(a),
+        Command::Datasheet(a) => datasheet::run_cmd(a),
     }
 }
