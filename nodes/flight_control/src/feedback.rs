@@ -14,7 +14,7 @@ use haltere_sensing::BodyRates;
 use serde::{Deserialize, Serialize};
 
 /// A body-rate estimate with what each haltere measured.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RateEstimate {
     /// Body rates `(p, q, r)`, FRD, rad/s.
     pub body: BodyFrd,
@@ -22,6 +22,9 @@ pub struct RateEstimate {
     pub right: [f64; 2],
     /// Left haltere in-plane components `(Ωc1, Ωc3)`, frame c, rad/s.
     pub left: [f64; 2],
+    /// Time span the estimate describes (a stroke cycle for the halteres), s;
+    /// NaN for an instantaneous source.
+    pub span_s: [f64; 2],
 }
 
 impl RateEstimate {
@@ -34,6 +37,7 @@ impl RateEstimate {
             body: *w,
             right: [b.x, b.z],
             left: [c.x, c.z],
+            span_s: [f64::NAN; 2],
         }
     }
 }

@@ -190,7 +190,7 @@ pub fn run_campaign(
             let w0 = std::time::Instant::now();
             let flight = fly_with_calibration(&scenario, &cfg, &cal)?;
             let s = flight.summary();
-            let (_, detail) = rate_error(&flight.samples, 0.1);
+            let (_, detail) = rate_error(&flight, 0.1);
             let sacc = SaccadeDetector::default().detect(&flight.samples);
             progress();
             Ok((

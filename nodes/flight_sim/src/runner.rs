@@ -210,6 +210,69 @@ pub struct Sample {
     pub clearance_m: f64,
 }
 
+/// One haltere estimate against the true rate averaged over the stroke
+/// cycle it describes (the decoder's own window).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CycleSample {
+    /// End of the cycle (when the estimate became available), s.
+    pub t_end_s: f64,
+    /// Haltere estimate, FRD, rad/s.
+    pub estimate_rad_s: [f64; 3],
+    /// Mean true body rate over the cycle, FRD, rad/s.
+    pub truth_mean_rad_s: [f64; 3],
+}
+
+/// Running integral of the true rate at haltere steps, for cycle means.
+struct TruthIntegral {
+    ring: std::collections::VecDeque<(f64, Vector3<f64>)>,
+    total: Vector3<f64>,
+    last_end: f64,
+}
+
+impl TruthIntegral {
+    fn new() -> Self {
+        let mut ring = std::collections::VecDeque::with_capacity(1024);
+        ring.push_back((0.0, Vector3::zeros()));
+        Self {
+            ring,
+            total: Vector3::zeros(),
+            last_end: f64::NEG_INFINITY,
+        }
+    }
+    /// Adds one step `[t0, t1]` with the trapezoid of the rates at its ends.
+    fn push(&mut self, t1: f64, dt: f64, w0: &Vector3<f64>, w1: &Vector3<f64>) {
+        self.total += (w0 + w1) * (0.5 * dt);
+        if self.ring.len() == 1024 {
+            self.ring.pop_front();
+        }
+        self.ring.push_back((t1, self.total));
+    }
+    fn at(&self, t: f64) -> Option<Vector3<f64>> {
+        let i = self.ring.iter().position(|(ti, _)| *ti >= t)?;
+        if i == 0 {
+            return (self.ring[0].0 <= t).then_some(self.ring[0].1);
+        }
+        let (ta, ia) = self.ring[i - 1];
+        let (tb, ib) = self.ring[i];
+        let s = if tb > ta { (t - ta) / (tb - ta) } else { 1.0 };
+        Some(ia + (ib - ia) * s)
+    }
+    /// The cycle sample of a new estimate, once per cycle.
+    fn observe(&mut self, e: &RateEstimate) -> Option<CycleSample> {
+        let [a, b] = e.span_s;
+        if !(b.is_finite() && b > self.last_end && b > a) {
+            return None;
+        }
+        self.last_end = b;
+        let mean = (self.at(b)? - self.at(a)?) / (b - a);
+        Some(CycleSample {
+            t_end_s: b,
+            estimate_rad_s: e.body.into(),
+            truth_mean_rad_s: mean.into(),
+        })
+    }
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -244,6 +307,8 @@ pub struct Flight {
     /// Time at the end of the run, s.
     pub end_time_s: f64,
     pub samples: Vec<Sample>,
+    /// Every haltere cycle estimate (feedback or monitor) with the true cycle mean.
+    pub cycles: Vec<CycleSample>,
 }
 
 /// Runs one flight. Refuses an invalid scenario or configuration with the
@@ -364,6 +429,8 @@ pub fn fly_with_calibration(
     let mut outcome = Outcome::TimedOut;
     let mut t = 0.0;
     let mut took_off = false;
+    let mut integral = TruthIntegral::new();
+    let mut cycles = Vec::new();
     for step in 0..steps {
         t = step as f64 * dt_p;
         let vel_ned = state.velocity_ned_m_s();
@@ -451,6 +518,16 @@ pub fn fly_with_calibration(
             if let Some(m) = monitor.as_mut() {
                 haltere_est = m.step(&r3);
             }
+            let th = t + s1 * dt_p;
+            integral.push(th, dt_h, &r3[0].w, &r3[2].w);
+            let h = if cfg.feedback == FeedbackMode::Haltere {
+                estimate
+            } else {
+                haltere_est
+            };
+            if let Some(c) = h.as_ref().and_then(|e| integral.observe(e)) {
+                cycles.push(c);
+            }
         }
         if cfg.feedback == FeedbackMode::Haltere {
             haltere_est = estimate;
@@ -523,5 +600,6 @@ pub fn fly_with_calibration(
         outcome,
         end_time_s: t,
         samples,
+        cycles,
     })
 }

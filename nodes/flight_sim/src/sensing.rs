@@ -94,6 +94,7 @@ impl RateFeedback for HaltereFeedback {
                 body: c.body.into(),
                 right: [r.omega1, r.omega3],
                 left: [l.omega1, l.omega3],
+                span_s: [c.t_start, c.t_end],
             });
         }
         self.last

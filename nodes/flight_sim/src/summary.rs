@@ -26,22 +26,24 @@ impl Axes {
     }
 }
 
-/// Haltere estimate against truth over the flight.
+/// Haltere estimate against truth over the flight (`summary.json`).
 ///
-/// Samples are taken every recorded step once the decoder has produced an
-/// estimate and `warmup_s` has passed. `rms_rad_s` = RMS of (estimate − truth)
-/// per axis; `relative` = that RMS divided by the RMS of the true rate on the
-/// same axis. `relative_dynamic` restricts both to samples where the true
-/// |ω| exceeds 50 °/s, the level below which Hengstenberg found the halteres
-/// ineffective (§5.4). The estimate is the one held since the last stroke
-/// cycle, so the error includes up to one cycle of delay.
+/// One pair per stroke cycle after `warmup_s`: the decoder's estimate for
+/// the cycle against the true body rate averaged over that same cycle (the
+/// sensing error, without the one-cycle delay of the held estimate).
+/// `rms_rad_s` = RMS of (estimate − truth) per axis; `relative` = that RMS
+/// divided by the RMS of the true rate on the same axis.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RateError {
     pub rms_rad_s: Axes,
     pub relative: Axes,
 }
 
-/// Extra rate-error statistics (kept out of `summary.json`).
+/// Extra rate-error statistics (kept out of `summary.json`): the cycle
+/// comparison restricted to cycles with true |ω| > 50 °/s (below which
+/// Hengstenberg found the halteres ineffective, §5.4), vector forms, and
+/// the error of the *held* estimate against the instantaneous rate at every
+/// recorded sample (what the controller actually uses, delay included).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RateErrorDetail {
     pub samples: usize,
@@ -52,27 +54,48 @@ pub struct RateErrorDetail {
     /// Vector form over samples with |ω| > 50 °/s.
     pub relative_vector_dynamic: f64,
     pub dynamic_samples: usize,
+    /// Held estimate against instantaneous truth at every recorded sample,
+    /// relative per axis and vector form.
+    pub held_relative: Axes,
+    pub held_relative_vector: f64,
 }
 
 /// Computes the haltere rate error of a flight (see [`RateError`]).
-pub fn rate_error(samples: &[Sample], warmup_s: f64) -> (RateError, RateErrorDetail) {
+pub fn rate_error(flight: &Flight, warmup_s: f64) -> (RateError, RateErrorDetail) {
+    let pairs: Vec<([f64; 3], [f64; 3])> = flight
+        .cycles
+        .iter()
+        .filter(|c| c.t_end_s >= warmup_s)
+        .map(|c| (c.estimate_rad_s, c.truth_mean_rad_s))
+        .collect();
+    let (err, mut detail) = error_of(&pairs);
+    let held: Vec<([f64; 3], [f64; 3])> = flight
+        .samples
+        .iter()
+        .filter(|s| s.t >= warmup_s && s.rate_haltere_rad_s.iter().all(|v| v.is_finite()))
+        .map(|s| (s.rate_haltere_rad_s, s.rate_true_rad_s))
+        .collect();
+    let (h, hd) = error_of(&held);
+    detail.held_relative = h.relative;
+    detail.held_relative_vector = hd.relative_vector;
+    (err, detail)
+}
+
+fn error_of(pairs: &[([f64; 3], [f64; 3])]) -> (RateError, RateErrorDetail) {
     let thr = 50f64.to_radians();
     let mut se = [0.0; 3];
     let mut st = [0.0; 3];
     let mut sed = [0.0; 3];
     let mut std_ = [0.0; 3];
     let (mut n, mut nd) = (0usize, 0usize);
-    for s in samples.iter().filter(|s| s.t >= warmup_s) {
-        if s.rate_haltere_rad_s.iter().any(|v| !v.is_finite()) {
-            continue;
-        }
-        let w = s.rate_true_rad_s;
+    for (est, w) in pairs {
+        let w = *w;
         let norm = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
         n += 1;
         let dynamic = norm > thr;
         nd += usize::from(dynamic);
         for i in 0..3 {
-            let e = s.rate_haltere_rad_s[i] - w[i];
+            let e = est[i] - w[i];
             se[i] += e * e;
             st[i] += w[i] * w[i];
             if dynamic {
@@ -93,6 +116,8 @@ pub fn rate_error(samples: &[Sample], warmup_s: f64) -> (RateError, RateErrorDet
         relative_vector: ratio(se.iter().sum(), st.iter().sum()),
         relative_vector_dynamic: ratio(sed.iter().sum(), std_.iter().sum()),
         dynamic_samples: nd,
+        held_relative: Axes::default(),
+        held_relative_vector: f64::NAN,
     };
     (err, detail)
 }
@@ -286,7 +311,7 @@ pub fn compare_saccades(list: &[Saccade]) -> SaccadeComparison {
 impl Flight {
     /// Reduces the flight to its summary (rate error after a 0.1 s warm-up).
     pub fn summary(&self) -> Summary {
-        let (err, _) = rate_error(&self.samples, 0.1);
+        let (err, _) = rate_error(self, 0.1);
         let list = SaccadeDetector::default().detect(&self.samples);
         let (diverged, at, reason) = match &self.outcome {
             Outcome::Diverged { reason } => (true, Some(self.end_time_s), Some(reason.clone())),

@@ -182,7 +182,7 @@ pub fn write_flight(
     write_csv(&dir.join("trajectory.csv"), flight)?;
     let summary = flight.summary();
     write_json(&dir.join("summary.json"), &summary)?;
-    let (_, detail) = rate_error(&flight.samples, 0.1);
+    let (_, detail) = rate_error(flight, 0.1);
     write_json(
         &dir.join("run.json"),
         &RunInfo {
@@ -285,6 +285,11 @@ fn write_csv(path: &Path, f: &Flight) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Every k-th sample, k chosen for ≈ 700 points (keeps the PNGs small).
+fn thin(f: &Flight) -> impl Iterator<Item = &flight_sim::Sample> {
+    f.samples.iter().step_by((f.samples.len() / 700).max(1))
+}
+
 const START: RGBColor = RGBColor(0, 0, 0);
 const TARGET: RGBColor = RGBColor(204, 0, 0);
 
@@ -337,7 +342,7 @@ pub fn altitude_png(path: &Path, flights: &[(&str, &Flight)]) -> anyhow::Result<
         .map(|(i, (label, f))| {
             Series::line(
                 *label,
-                f.samples.iter().map(|s| (s.t, -s.pos_ned_m[2])).collect(),
+                thin(f).map(|s| (s.t, -s.pos_ned_m[2])).collect(),
                 PALETTE[i % PALETTE.len()],
             )
         })
@@ -353,10 +358,18 @@ pub fn altitude_png(path: &Path, flights: &[(&str, &Flight)]) -> anyhow::Result<
     )
 }
 
-/// Fig. 5-10: Euler angles (ZYX roll, pitch, yaw), degrees.
+/// Fig. 5-10: Euler angles (ZYX roll, pitch, yaw), degrees: roll and pitch
+/// stacked in `path`, yaw in `heading.png` beside it (keeps each PNG small).
 pub fn euler_png(path: &Path, flights: &[(&str, &Flight)]) -> anyhow::Result<()> {
+    let mut panels = euler_panels(flights);
+    let yaw = panels.pop().expect("three panels");
+    stacked_line_charts(path, &panels)?;
+    stacked_line_charts(&path.with_file_name("heading.png"), &[yaw])
+}
+
+fn euler_panels<'a>(flights: &[(&'a str, &'a Flight)]) -> Vec<(Axes<'static>, Vec<Series>)> {
     let names = ["roll φ (deg)", "pitch θ (deg)", "yaw ψ (deg)"];
-    let panels: Vec<(Axes, Vec<Series>)> = (0..3)
+    (0..3)
         .map(|k| {
             let series = flights
                 .iter()
@@ -382,14 +395,21 @@ pub fn euler_png(path: &Path, flights: &[(&str, &Flight)]) -> anyhow::Result<()>
                 series,
             )
         })
-        .collect();
-    stacked_line_charts(path, &panels)
+        .collect()
 }
 
-/// Fig. 5-6: haltere-derived against true body rates, per axis.
+/// Fig. 5-6: haltere-derived against true body rates: roll and pitch stacked
+/// in `path`, yaw in `rates_yaw.png`.
 fn rates_png(path: &Path, f: &Flight) -> anyhow::Result<()> {
+    let mut panels = rate_panels(f);
+    let yaw = panels.pop().expect("three panels");
+    stacked_line_charts(path, &panels)?;
+    stacked_line_charts(&path.with_file_name("rates_yaw.png"), &[yaw])
+}
+
+fn rate_panels(f: &Flight) -> Vec<(Axes<'static>, Vec<Series>)> {
     let names = ["p, roll", "q, pitch", "r, yaw"];
-    let panels: Vec<(Axes, Vec<Series>)> = (0..3)
+    (0..3)
         .map(|k| {
             (
                 Axes {
@@ -409,8 +429,7 @@ fn rates_png(path: &Path, f: &Flight) -> anyhow::Result<()> {
                     .width(1),
                     Series::line(
                         "haltere estimate",
-                        f.samples
-                            .iter()
+                        thin(f)
                             .filter(|s| s.rate_haltere_rad_s[k].is_finite())
                             .map(|s| (s.t, s.rate_haltere_rad_s[k]))
                             .collect(),
@@ -420,8 +439,7 @@ fn rates_png(path: &Path, f: &Flight) -> anyhow::Result<()> {
                 ],
             )
         })
-        .collect();
-    stacked_line_charts(path, &panels)
+        .collect()
 }
 
 /// Fig. 5-7: the initial pitch transient, true against haltere, first 0.6 s.
