@@ -5,6 +5,8 @@ mod datasheet;
 mod decode;
 mod error_map;
 mod launch;
+mod play;
+mod record;
 mod trajectory;
 // Chapter 5 (closed-loop flight)
 mod campaign;
@@ -26,6 +28,10 @@ pub enum Command {
     ErrorMap(error_map::ErrorMapArgs),
     /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
     Launch(launch::LaunchArgs),
+    /// Record topics into a rosbag2 directory (metadata.yaml + MCAP) until SIGINT
+    Record(record::RecordArgs),
+    /// Republish a rosbag2 MCAP directory with its original timing (optionally /clock)
+    Play(play::PlayArgs),
     /// Ch. 4 sensing chain: campaniform encoding and rate decoding, Figs. 4-4 and 4-6 to 4-8
     Decode(decode::DecodeArgs),
     /// Haltere gyro datasheet (range, scale factor, linearity, cross-axis, resolution, bandwidth, latency, noise)
@@ -53,6 +59,8 @@ pub fn run(command: Command) -> CliResult {
         Command::CompareModels(a) => compare_models::run(a),
         Command::ErrorMap(a) => error_map::run(a),
         Command::Launch(a) => launch::run(a),
+        Command::Record(a) => record::run(a),
+        Command::Play(a) => play::run(a),
         Command::Decode(a) => decode::run_cmd(a),
         Command::Datasheet(a) => datasheet::run_cmd(a),
     }

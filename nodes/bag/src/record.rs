@@ -1,0 +1,200 @@
+//! Recording: subscribe topics over ros2-client, write what arrives into a
+//! [`BagWriter`], finish the bag when told to stop (SIGINT/SIGTERM in
+//! `haltere record`).
+//!
+//! Each topic is subscribed best-effort with a keep-last [`RECORDER_DEPTH`]
+//! history: it matches reliable and best-effort
+//! publishers alike, as `ros2 bag record` does by adapting to the offers.
+//! A receive-side task per topic re-serialises the typed message (see the
+//! crate docs, "Payload bytes") and hands it to the writer loop, which
+//! stamps nothing itself: the log time is the wall-clock receive time, as in
+//! rosbag2. The open MCAP chunk is flushed every [`FLUSH_PERIOD`].
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use futures::StreamExt;
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use tokio::sync::mpsc;
+
+use crate::cdr::{to_cdr, with_msg_type};
+use crate::metadata::Qos;
+use crate::writer::{BagError, BagSummary, BagWriter, TopicId};
+use crate::MsgType;
+
+/// How often the open chunk is written out while recording.
+pub const FLUSH_PERIOD: Duration = Duration::from_millis(500);
+
+/// The gyro topics recorded by default.
+pub const DEFAULT_TOPICS: [&str; 4] = [
+    "/fly/imu/truth",
+    "/haltere/imu",
+    "/haltere/left/afferents",
+    "/haltere/right/afferents",
+];
+
+/// What to record.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// Output directory (must not exist).
+    pub dir: PathBuf,
+    /// (topic, type).
+    pub topics: Vec<(String, MsgType)>,
+    pub domain_id: u16,
+    /// Node name of the recorder.
+    pub node_name: String,
+}
+
+/// Parses `TOPIC` (a known haltere topic) or `TOPIC:pkg/msg/Type`.
+pub fn parse_topic_arg(arg: &str) -> Result<(String, MsgType), String> {
+    let (topic, ty) = match arg.split_once(':') {
+        Some((t, ty)) => (
+            t,
+            Some(MsgType::from_ros_name(ty).ok_or_else(|| {
+                format!(
+                    "{arg}: unsupported type {ty:?}; supported: {}",
+                    MsgType::ALL.map(|t| t.ros_name()).join(", ")
+                )
+            })?),
+        ),
+        None => (arg, None),
+    };
+    let topic = if topic.starts_with('/') {
+        topic.to_owned()
+    } else {
+        format!("/{topic}")
+    };
+    let ty = match ty.or_else(|| MsgType::of_known_topic(&topic)) {
+        Some(t) => t,
+        None => {
+            return Err(format!(
+                "{topic}: unknown type; give it as {topic}:pkg/msg/Type"
+            ))
+        }
+    };
+    Ok((topic, ty))
+}
+
+/// Reader history of the recorder: 1 s at 1 kHz, so a stall of the
+/// recording process (a busy machine) does not overwrite unread samples.
+pub const RECORDER_DEPTH: usize = 1000;
+
+/// [`haltere_ros::qos::sensor_subscription`] with a [`RECORDER_DEPTH`] history.
+fn recorder_qos() -> ros2_client::QosProfile {
+    haltere_ros::qos::sensor_subscription().history(ros2_client::qos::History::KeepLast {
+        depth: RECORDER_DEPTH,
+    })
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+fn ros<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> BagError + '_ {
+    move |e| BagError::Ros(format!("{what}: {e:?}"))
+}
+
+struct Received {
+    topic: TopicId,
+    log_time_ns: u64,
+    cdr: Vec<u8>,
+}
+
+fn subscribe(
+    node: &mut Node,
+    name: &str,
+    msg_type: MsgType,
+    id: TopicId,
+    tx: mpsc::UnboundedSender<Received>,
+) -> Result<(), BagError> {
+    let parsed = Name::parse(name).map_err(|e| BagError::Ros(format!("topic {name:?}: {e}")))?;
+    let (pkg, ty) = msg_type
+        .ros_name()
+        .split_once("/msg/")
+        .ok_or_else(|| BagError::Invalid(msg_type.ros_name().into()))?;
+    let topic = node
+        .create_topic(&parsed, MessageTypeName::new(pkg, ty), &recorder_qos())
+        .map_err(ros("create topic"))?;
+    with_msg_type!(msg_type, T => {
+        let sub = node
+            .create_subscription::<T>(&topic, None)
+            .map_err(ros("create subscription"))?;
+        let name = name.to_owned();
+        tokio::spawn(async move {
+            let mut stream = Box::pin(sub.async_stream());
+            while let Some(r) = stream.next().await {
+                let log_time_ns = now_ns();
+                match r.map_err(|e| format!("{e:?}")).and_then(|(m, _)| to_cdr(&m)) {
+                    Ok(cdr) => {
+                        if tx.send(Received { topic: id, log_time_ns, cdr }).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => eprintln!("haltere record: {name}: {e}"),
+                }
+            }
+        });
+    });
+    Ok(())
+}
+
+/// Records until `stop` resolves, then finishes the bag (MCAP summary,
+/// `metadata.yaml`). Call inside a tokio runtime.
+pub async fn record(
+    opts: RecordOptions,
+    stop: impl Future<Output = ()>,
+) -> Result<BagSummary, BagError> {
+    if opts.topics.is_empty() {
+        return Err(BagError::Invalid("no topics to record".into()));
+    }
+    let mut writer = BagWriter::create(&opts.dir)?;
+    let context = Context::with_options(ContextOptions::new().domain_id(opts.domain_id))
+        .map_err(ros("create the DDS context"))?;
+    let mut node = context
+        .new_node(
+            NodeName::new("/", &opts.node_name).map_err(ros("node name"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(ros("create the node"))?;
+    tokio::spawn(node.spinner().map_err(ros("node spinner"))?.spin());
+
+    let (tx, mut rx) = mpsc::unbounded_channel();
+    for (name, ty) in &opts.topics {
+        let id = writer.add_topic(name, *ty, vec![Qos::reliable_volatile(10)])?;
+        subscribe(&mut node, name, *ty, id, tx.clone())?;
+    }
+    drop(tx);
+
+    tokio::pin!(stop);
+    let mut flush = tokio::time::interval(FLUSH_PERIOD);
+    let mut dirty = false;
+    loop {
+        tokio::select! {
+            _ = &mut stop => break,
+            r = rx.recv() => match r {
+                Some(m) => {
+                    writer.write(m.topic, m.log_time_ns, m.log_time_ns, &m.cdr)?;
+                    dirty = true;
+                }
+                None => break,
+            },
+            _ = flush.tick() => {
+                if dirty {
+                    writer.flush()?;
+                    dirty = false;
+                }
+            }
+        }
+    }
+    // What already arrived is kept.
+    while let Ok(m) = rx.try_recv() {
+        writer.write(m.topic, m.log_time_ns, m.log_time_ns, &m.cdr)?;
+    }
+    let summary = writer.finish()?;
+    node.stop_spinner();
+    Ok(summary)
+}
