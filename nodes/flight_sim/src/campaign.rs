@@ -46,7 +46,9 @@ impl Proportion {
             count,
             n,
             rate: p,
-            ci95: [(centre - half).max(0.0), (centre + half).min(1.0)],
+            // The Wilson interval contains p and lies in [0, 1]; the clamps
+            // only remove rounding (for p = 0, centre − half is ~1e-17, not 0).
+            ci95: [(centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0)],
         }
     }
 }

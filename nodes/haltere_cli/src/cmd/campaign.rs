@@ -43,6 +43,8 @@ pub fn run(a: CampaignArgs) -> CliResult {
         seed: Some(a.seed),
         allocation: super::fly::AllocationArg::Ideal,
         roll_source: super::fly::RollArg::Actual,
+        config: None,
+        species: None,
         duration: None,
         plant_substeps: a.plant_substeps,
     };

@@ -79,6 +79,16 @@ pub struct FlightOptions {
     /// Roll angle used to resolve the bank-to-turn torques (Figs. 5-11 / 5-12)
     #[arg(long, value_enum, default_value_t = RollArg::Actual)]
     pub roll_source: RollArg,
+    /// Simulation configuration YAML (`flight_sim::SimConfig`: any subset of
+    /// species, design, behaviour, saccade, campaniform, haltere, …; missing
+    /// fields keep their defaults). --allocation, --roll-source,
+    /// --plant-substeps and --rate-feedback override the file.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Species preset YAML (launch_configs/species/*.yaml); overrides the
+    /// config file's species (default: Calliphora vicina, Table 5-1)
+    #[arg(long)]
+    pub species: Option<PathBuf>,
     /// Longest flight, s (default: the scenario's duration)
     #[arg(long)]
     pub duration: Option<f64>,
@@ -108,17 +118,34 @@ impl FlightOptions {
                 "invalid value for --plant-substeps: must be at least 1".into(),
             ));
         }
+        let base = match &self.config {
+            Some(p) => load_config(p)?,
+            None => SimConfig::default(),
+        };
         let mut cfg = SimConfig {
             allocation: self.allocation.into(),
             plant_substeps: self.plant_substeps,
-            ..Default::default()
+            ..base
         };
+        if let Some(p) = &self.species {
+            cfg.species = fly_plant::Species::from_yaml_file(p).map_err(|e| {
+                CliError::Usage(format!("invalid species file {}: {e}", p.display()))
+            })?;
+        }
         cfg.saccade.roll_source = match self.roll_source {
             RollArg::Desired => RollSource::Desired,
             RollArg::Actual => RollSource::Actual,
         };
         Ok((scenario, cfg))
     }
+}
+
+/// Reads a `SimConfig` YAML (unknown fields refused).
+fn load_config(p: &Path) -> Result<SimConfig, CliError> {
+    let text = std::fs::read_to_string(p)
+        .map_err(|e| CliError::Usage(format!("cannot read config {}: {e}", p.display())))?;
+    serde_norway::from_str(&text)
+        .map_err(|e| CliError::Usage(format!("invalid config {}: {e}", p.display())))
 }
 
 #[derive(Args, Debug)]
