@@ -257,10 +257,17 @@ impl TruthIntegral {
         let s = if tb > ta { (t - ta) / (tb - ta) } else { 1.0 };
         Some(ia + (ib - ia) * s)
     }
-    /// The cycle sample of a new estimate, once per cycle.
+    /// The cycle sample of a new estimate, once per cycle. The decoder can
+    /// close a cycle on a step that ends up to half a step before the
+    /// closing bottom `b`; the sample then waits for the next step, when the
+    /// integral reaches `b`.
     fn observe(&mut self, e: &RateEstimate) -> Option<CycleSample> {
         let [a, b] = e.span_s;
         if !(b.is_finite() && b > self.last_end && b > a) {
+            return None;
+        }
+        let latest = self.ring.back().map_or(f64::NEG_INFINITY, |r| r.0);
+        if b > latest {
             return None;
         }
         self.last_end = b;

@@ -78,8 +78,20 @@ fn a_flight_is_deterministic_for_a_seed() {
         assert_eq!(x.pos_ned_m, y.pos_ned_m);
         assert_eq!(x.rate_true_rad_s, y.rate_true_rad_s);
     }
-    assert_eq!(a.cycles.len(), b.cycles.len());
-    assert!(a.cycles.len() > 100, "{}", a.cycles.len());
+    assert_eq!(a.cycles, b.cycles);
+    // One haltere estimate per stroke cycle from t = 0, airborne or not.
+    // Cycles run bottom to bottom, [−T/4 + mT, −T/4 + (m+1)T); m = 0 is cut
+    // by t = 0, and cycle m is complete once the midpoint of the last
+    // haltere step, t_end − dt/2, is within one step of its closing bottom.
+    // (Before rate_decoding fixed its cycle closing, 1 cycle in 3 was lost
+    // here: T = 133⅓ haltere steps at 150 Hz and dt = 5e-5 s.)
+    let period = 1.0 / cfg.haltere.beat_freq_hz;
+    let dt = cfg.haltere.dt;
+    let last = ((a.end_time_s + 0.5 * dt + 0.25 * period) / period).floor() as usize - 1;
+    assert_eq!(a.cycles.len(), last, "end {} s", a.end_time_s);
+    for w in a.cycles.windows(2) {
+        assert!((w[1].t_end_s - w[0].t_end_s - period).abs() < 1e-9);
+    }
 }
 
 #[test]

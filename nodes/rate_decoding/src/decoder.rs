@@ -12,9 +12,12 @@
 //! ```
 //!
 //! A step belongs to the cycle and half that contain its midpoint; a cycle is
-//! complete once a step ends at or past its closing bottom, and the estimate is
-//! emitted then. A partial first cycle (the run starts at t = 0, a quarter
-//! period after a bottom) is dropped.
+//! complete with its last step, the one after which the next midpoint lies at
+//! or past the closing bottom, and the estimate is emitted then. (When the
+//! period is not a whole number of steps, e.g. 150 Hz at dt = 5e-5 s, i.e.
+//! 133⅓ steps, that last step can end up to dt/2 *before* the bottom.) A
+//! partial first cycle (the run starts at t = 0, a quarter period after a
+//! bottom) is dropped.
 //!
 //! # Output
 //! Each side decoder gives the two in-plane components it can measure, (Ω1, Ω3)
@@ -254,8 +257,6 @@ pub struct Bilateral<D> {
     current: Option<OpenCycle>,
     /// 2π/T, rad/s.
     phase_per_second: f64,
-    /// A cycle closes when a step ends within this of its closing bottom, s.
-    close_tolerance: f64,
     stats: DecoderStats,
 }
 
@@ -276,7 +277,6 @@ impl<D: SideDecoder> Bilateral<D> {
             filter: MuscleFilter::new(clock.period(), muscle_tau.unwrap_or(clock.period())),
             current: None,
             phase_per_second: TAU / clock.period(),
-            close_tolerance: 1e-6 * clock.period(),
             stats: DecoderStats::default(),
         }
     }
@@ -295,16 +295,22 @@ impl<D: SideDecoder> RateDecoder for Bilateral<D> {
         let t_mid = step.t_mid();
         // The cycle bookkeeping divides only once per cycle; per step it is
         // two comparisons and one multiply.
+        let mut late = None;
         let open = match self.current {
             Some(c) if t_mid >= c.start && t_mid < c.end => c,
-            _ => {
+            prev => {
+                // A complete cycle whose last step was not recognised (the
+                // next midpoint rounded across the bottom): emit it now.
+                late = prev
+                    .filter(|c| c.complete && t_mid >= c.end)
+                    .map(|c| self.finish(c.m, c.start, c.end));
                 for s in &mut self.sides {
                     s.clear();
                 }
                 let (m, _) = self.clock.locate(t_mid);
                 let start = self.clock.cycle_start(m);
                 // Complete only if this step starts at the opening bottom.
-                let complete = (step.t_start - start).abs() < 0.5 * step.dt;
+                let complete = (step.t_start - start).abs() <= 0.5 * step.dt;
                 let c = OpenCycle {
                     m,
                     start,
@@ -319,17 +325,30 @@ impl<D: SideDecoder> RateDecoder for Bilateral<D> {
         for (d, s) in self.sides.iter_mut().zip(&step.sides) {
             d.accumulate(s, step, phase);
         }
-        if step.t_end() < open.end - self.close_tolerance {
-            return None;
+        // The last step of the cycle is the one after which the next step's
+        // midpoint is at or past the closing bottom.
+        if t_mid + step.dt < open.end {
+            return late;
         }
         self.current = None;
         if !open.complete {
             for s in &mut self.sides {
                 s.clear();
             }
-            return None;
+            return late;
         }
-        let m = open.m;
+        // A cycle is longer than one step, so `late` is `None` here.
+        Some(self.finish(open.m, open.start, open.end))
+    }
+
+    fn stats(&self) -> DecoderStats {
+        self.stats
+    }
+}
+
+impl<D: SideDecoder> Bilateral<D> {
+    /// The estimate of the cycle `m` over `[start, end)` just accumulated.
+    fn finish(&mut self, m: i64, start: f64, end: f64) -> CycleEstimate {
         let est = [self.sides[0].finish(), self.sides[1].finish()];
         let w: BodyFrd = self.frames.body_from_in_plane(
             [est[0].omega1, est[0].omega3],
@@ -346,18 +365,14 @@ impl<D: SideDecoder> RateDecoder for Bilateral<D> {
             }
         }
         self.stats.no_yaw_sign_any += u64::from(any);
-        Some(CycleEstimate {
+        CycleEstimate {
             cycle: m,
-            t_start: open.start,
-            t_end: open.end,
+            t_start: start,
+            t_end: end,
             sides: est,
             body,
             body_filtered,
-        })
-    }
-
-    fn stats(&self) -> DecoderStats {
-        self.stats
+        }
     }
 }
 
@@ -381,6 +396,47 @@ mod tests {
             let (_, phase) = c.locate(t);
             let (_, gd) = stroke.gamma(t);
             assert_eq!(phase < std::f64::consts::PI, gd > 0.0, "t = {t}");
+        }
+    }
+
+    /// Every cycle is emitted, also when the period is not a whole number of
+    /// steps (150 Hz at dt = 5e-5 s: 133⅓ steps). Before this was fixed a
+    /// cycle closed only on a step ending at or past its bottom, so 1 cycle
+    /// in 3 was dropped (the bottom fell in the first half of the next step).
+    #[test]
+    fn every_cycle_is_emitted_for_a_fractional_number_of_steps_per_period() {
+        use crate::sim::{run, ConstantRates};
+        use crate::{build_decoder, calibrate, CalibrationSpec, DecoderKind};
+        use haltere_sensing::campaniform::CampaniformParams;
+        for (f, field_max) in [(150.0, 0.0125), (200.0, 0.001), (137.0, 0.0125)] {
+            let p = HaltereParams {
+                beat_freq_hz: f,
+                natural_freq_hz: 2.0 * f,
+                damping_ratio: 1.0,
+                dt: 5e-5,
+                ..HaltereParams::default()
+            };
+            let field = CampaniformParams {
+                threshold_max: field_max,
+                ..CampaniformParams::default()
+            };
+            let spec = CalibrationSpec::default();
+            let cal = calibrate(DecoderKind::Campaniform, &p, &field, &spec).unwrap();
+            let dec = build_decoder(&p, &cal, None).unwrap();
+            let duration = 1.5;
+            let w = ConstantRates(BodyFrd::new(1.0, -2.0, 3.0));
+            let r = run(&p, &field, dec, &w, duration, false).unwrap();
+            // Cycles [t_b + mT, t_b + (m+1)T) with t_b = −T/4: the first
+            // complete one is m = 1 (m = 0 is cut by t = 0); the last is
+            // the last whose closing bottom the run's final step midpoint
+            // reaches: (m+1)T − T/4 ≤ duration − dt/2 + dt.
+            let period = 1.0 / f;
+            let last = ((duration + 0.5 * p.dt + 0.25 * period) / period).floor() as i64 - 1;
+            let ms: Vec<i64> = r.cycles.iter().map(|c| c.cycle).collect();
+            assert_eq!(ms, (1..=last).collect::<Vec<_>>(), "{f} Hz");
+            for c in &r.cycles {
+                assert!((c.t_end - c.t_start - period).abs() < 1e-12);
+            }
         }
     }
 
