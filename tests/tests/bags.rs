@@ -195,8 +195,8 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
             .iter()
             .find(|e| (e.stamp_ns - t).abs() <= 1_000)
             .unwrap_or_else(|| panic!("/haltere/imu stamp {t} not in the embedded output"));
-        for k in 0..3 {
-            assert!((w[k] - e.w_flu[k]).abs() < 1e-9, "stamp {t} axis {k}");
+        for (k, (got, want)) in w.iter().zip(&e.w_flu).enumerate() {
+            assert!((got - want).abs() < 1e-9, "stamp {t} axis {k}");
         }
         assert_eq!(m["orientation_covariance"][0].as_f64(), Some(-1.0));
     }
