@@ -105,6 +105,15 @@ def listen(out, seconds):
         ),
         10,
     )
+    # Report READY only once the gyro's publisher is in the graph and the
+    # endpoints have had time to match (rclpy needs ~1 s for a Rust writer);
+    # on a loaded machine the import alone can take several seconds.
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and node.count_publishers("/haltere/imu") < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
     print("READY", flush=True)
     end = time.monotonic() + seconds
     while time.monotonic() < end:

@@ -236,14 +236,15 @@ fn rosbags_imu_bag_played_into_the_graph_produces_haltere_imu() {
     let mut graph = Graph::start(domain, &[]);
     let out = tmp("listen_b.json");
     let mut listener = python(
-        40,
+        60,
         "bag_tool.py",
         &["listen", out.to_str().unwrap(), "9"],
         domain,
     )
+    .stdout(Stdio::piped())
     .spawn()
     .unwrap();
-    std::thread::sleep(Duration::from_secs(3));
+    wait_for_ready(&mut listener, Duration::from_secs(60));
     let play = Command::new(haltere())
         .arg("play")
         .arg(&bag)
@@ -330,4 +331,21 @@ fn sigint_during_recording_leaves_a_readable_bag() {
         Some(n as u64)
     );
     assert!(meta.contains(&format!("message_count: {n}")), "{meta}");
+}
+
+/// Blocks until `child` prints a line `READY` on its stdout (piped), or panics
+/// after `limit`. The rest of its output is drained in the background.
+fn wait_for_ready(child: &mut Child, limit: Duration) {
+    use std::io::{BufRead, BufReader};
+    let stdout = child.stdout.take().expect("stdout piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if line.trim() == "READY" {
+                let _ = tx.send(());
+            }
+        }
+    });
+    rx.recv_timeout(limit)
+        .unwrap_or_else(|_| panic!("the rclpy listener was not READY within {limit:?}"));
 }
