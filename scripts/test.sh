@@ -5,4 +5,11 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 scripts/setup_python.sh
+# The system tests start the node binaries, the `haltere` CLI and the msgs
+# example as separate processes, building them on demand with exactly these
+# commands (a no-op when up to date). Building them here first keeps minutes
+# of compilation out of the tests' discovery and matching windows.
+cargo build --quiet --profile test -p haltere_sensing -p rate_decoding --bins
+cargo build --quiet --profile test -p haltere_cli --bin haltere
+cargo build --quiet --profile test -p haltere_msgs --example imu_talker
 cargo test --workspace --no-fail-fast "$@"
