@@ -233,6 +233,9 @@ fn rosbags_imu_bag_played_into_the_graph_produces_haltere_imu() {
     .status()
     .unwrap();
     assert!(status.success(), "rosbags could not write the bag");
+    // Build (or find) the CLI before the listener starts its fixed window:
+    // on a clean machine this build takes minutes.
+    let haltere_bin = haltere();
     let mut graph = Graph::start(domain, &[]);
     let out = tmp("listen_b.json");
     let mut listener = python(
@@ -245,7 +248,7 @@ fn rosbags_imu_bag_played_into_the_graph_produces_haltere_imu() {
     .spawn()
     .unwrap();
     wait_for_ready(&mut listener, Duration::from_secs(60));
-    let play = Command::new(haltere())
+    let play = Command::new(haltere_bin)
         .arg("play")
         .arg(&bag)
         .args([
