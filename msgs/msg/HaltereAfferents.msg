@@ -4,7 +4,8 @@
 #
 # Integration step k (k = 0 .. len(spike_counts) - 1) covers the sim time
 #   t_k = header.stamp + k * dt   (s)
-# spike_counts and stroke_phase have one entry per step and the same length.
+# spike_counts, stroke_phase, theta and theta_dot have one entry per step and
+# the same length.
 
 # stamp: sim time t_0 of step 0 (the first sample described), not the
 # publish time. frame_id: the haltere frame, "haltere_right" (frame b) or
@@ -33,3 +34,22 @@ uint16[] spike_counts
 # of the stroke profiles (4-1)/(4-2). 0 is mid-stroke on the upstroke
 # (gamma = 0, d(gamma)/dt > 0), pi is mid-stroke on the downstroke.
 float64[] stroke_phase
+
+# Out-of-plane deflection theta at the END of step k, rad, eq. (3-12), in the
+# haltere's OWN frame (positive = anterior on the right, posterior on the
+# left), the convention of HaltereState.theta. The campaniform field of the
+# left haltere sees the mirrored value; theta[k] is the deflection the field
+# was stepped with for spike_counts[k], before that mirroring.
+float64[] theta
+
+# d(theta)/dt at the end of step k, rad/s, own frame (as theta).
+float64[] theta_dot
+
+# Specific force of the latest input Imu received when this message was
+# published (sensor_msgs/Imu linear_acceleration), m/s^2, body FLU (REP-103).
+# All zeros when has_linear_acceleration is false.
+geometry_msgs/Vector3 linear_acceleration
+
+# Whether that input Imu provided linear_acceleration
+# (linear_acceleration_covariance[0] != -1 and the values finite).
+bool has_linear_acceleration

@@ -4,14 +4,14 @@
 use haltere_frames::Side;
 use serde::{Deserialize, Serialize};
 
-use crate::{ros_type, Header, Time};
+use crate::{ros_type, Header, Time, Vector3};
 
 /// `haltere_msgs/msg/HaltereAfferents` (`msg/HaltereAfferents.msg`): the
 /// campaniform afferent spikes of one haltere over one stroke cycle, one
 /// entry per integration step.
 ///
-/// Step `k` is at sim time `header.stamp + k·dt`; `spike_counts` and
-/// `stroke_phase` have the same length.
+/// Step `k` is at sim time `header.stamp + k·dt`; `spike_counts`,
+/// `stroke_phase`, `theta` and `theta_dot` have the same length.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct HaltereAfferents {
     /// `stamp`: sim time of step 0; `frame_id`: `haltere_right` (frame b) or
@@ -31,6 +31,17 @@ pub struct HaltereAfferents {
     /// argument of the stroke profiles (4-1)/(4-2); 0 is mid-stroke on the
     /// upstroke (γ = 0, γ' > 0).
     pub stroke_phase: Vec<f64>,
+    /// Deflection θ at the end of each step, rad, eq. (3-12), in the
+    /// haltere's own frame (positive = anterior on the right, posterior on
+    /// the left; as [`HaltereState::theta`]), before the left field's mirror.
+    pub theta: Vec<f64>,
+    /// dθ/dt at the end of each step, rad/s, own frame.
+    pub theta_dot: Vec<f64>,
+    /// Specific force of the latest input Imu, m/s², body FLU (REP-103); zero
+    /// when [`Self::has_linear_acceleration`] is false.
+    pub linear_acceleration: Vector3,
+    /// Whether that Imu provided it (`linear_acceleration_covariance[0] != -1`).
+    pub has_linear_acceleration: bool,
 }
 ros_type!(HaltereAfferents, "haltere_msgs", "HaltereAfferents");
 
@@ -76,10 +87,12 @@ pub enum AfferentsError {
     Side(String),
     /// `dt` is not a finite positive number.
     Dt(f64),
-    /// `spike_counts` and `stroke_phase` differ in length.
+    /// `stroke_phase`, `theta` or `theta_dot` differs in length from
+    /// `spike_counts`.
     Lengths {
+        field: &'static str,
         spike_counts: usize,
-        stroke_phase: usize,
+        other: usize,
     },
 }
 
@@ -89,11 +102,12 @@ impl std::fmt::Display for AfferentsError {
             AfferentsError::Side(reason) => write!(f, "bad side: {reason}"),
             AfferentsError::Dt(dt) => write!(f, "dt must be finite and > 0 s, got {dt}"),
             AfferentsError::Lengths {
+                field,
                 spike_counts,
-                stroke_phase,
+                other,
             } => write!(
                 f,
-                "spike_counts has {spike_counts} steps but stroke_phase has {stroke_phase}"
+                "spike_counts has {spike_counts} steps but {field} has {other}"
             ),
         }
     }
@@ -129,19 +143,32 @@ impl HaltereAfferents {
     }
 
     /// Checks the invariants the `.msg` states: a known side, `dt > 0`, and
-    /// one stroke phase per spike count.
+    /// one stroke phase, θ and θ' per spike count.
     pub fn validate(&self) -> Result<(), AfferentsError> {
         self.side()?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(AfferentsError::Dt(self.dt));
         }
-        if self.spike_counts.len() != self.stroke_phase.len() {
-            return Err(AfferentsError::Lengths {
-                spike_counts: self.spike_counts.len(),
-                stroke_phase: self.stroke_phase.len(),
-            });
+        for (field, other) in [
+            ("stroke_phase", self.stroke_phase.len()),
+            ("theta", self.theta.len()),
+            ("theta_dot", self.theta_dot.len()),
+        ] {
+            if other != self.spike_counts.len() {
+                return Err(AfferentsError::Lengths {
+                    field,
+                    spike_counts: self.spike_counts.len(),
+                    other,
+                });
+            }
         }
         Ok(())
+    }
+
+    /// The linear acceleration of the input Imu (m/s², FLU), if it had one.
+    pub fn linear_acceleration(&self) -> Option<Vector3> {
+        self.has_linear_acceleration
+            .then_some(self.linear_acceleration)
     }
 }
 
@@ -178,6 +205,14 @@ mod tests {
             num_sensilla: 20,
             spike_counts: vec![0, 3, 5],
             stroke_phase: vec![0.0, 0.1, 0.2],
+            theta: vec![0.0, 1e-4, 2e-4],
+            theta_dot: vec![0.5, 0.4, 0.3],
+            linear_acceleration: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 9.80665,
+            },
+            has_linear_acceleration: true,
         }
     }
 
@@ -206,5 +241,16 @@ mod tests {
         let mut a = afferents();
         a.stroke_phase.pop();
         assert!(a.validate().unwrap_err().to_string().contains("3 steps"));
+        let mut a = afferents();
+        a.theta_dot.push(0.0);
+        assert!(a
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("theta_dot has 4"));
+        let mut a = afferents();
+        assert_eq!(a.linear_acceleration().map(|v| v.z), Some(9.80665));
+        a.has_linear_acceleration = false;
+        assert_eq!(a.linear_acceleration(), None);
     }
 }

@@ -170,6 +170,14 @@ fn afferents() -> HaltereAfferents {
         num_sensilla: 37,
         spike_counts: vec![0, 1, 3, 65_535, 12, 7, 0],
         stroke_phase: vec![0.0, 0.3, 0.6, 0.9, 1.2, 1.5, 6.2],
+        theta: vec![0.0, -1.5e-4, 2.5e-4, 1e-3, -7e-4, 3e-5, 0.0],
+        theta_dot: vec![0.5, -0.25, 1.75, -3.0, 0.0, 2.0, -0.125],
+        linear_acceleration: Vector3 {
+            x: 0.125,
+            y: -0.25,
+            z: 9.80665,
+        },
+        has_linear_acceleration: true,
     }
 }
 

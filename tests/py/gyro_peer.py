@@ -185,7 +185,8 @@ def params(node, out):
     result["set_zero_count"] = set_one("haltere_sensing", "campaniform.count", i(0))
     result["after_invalid"] = get("haltere_sensing", ["haltere.natural_freq_hz", "haltere.model", "campaniform.count"])
     result["set_frame_id"] = set_one("rate_decoding", "frame_id", s("imu_link"))
-    result["set_bad_decoder"] = set_one("rate_decoding", "decoder", s("midstroke"))
+    result["set_bad_decoder"] = set_one("rate_decoding", "decoder", s("kalman"))
+    result["set_decoder_running"] = set_one("rate_decoding", "decoder", s("midstroke"))
     result["decoder_after"] = get("rate_decoding", ["frame_id", "decoder"])
     with open(out, "w") as f:
         json.dump(result, f)

@@ -93,10 +93,17 @@ impl Graph {
     /// Starts `haltere_sensing` and `rate_decoding` with the committed params
     /// file, plus `extra` arguments for both.
     pub fn start(domain: u16, extra: &[&str]) -> Graph {
+        Self::start_with(domain, extra, extra)
+    }
+
+    /// As [`Self::start`], with `sensing` arguments for `haltere_sensing`
+    /// and `decoding` arguments for `rate_decoding` (e.g.
+    /// `["-p", "decoder:=midstroke"]`).
+    pub fn start_with(domain: u16, sensing: &[&str], decoding: &[&str]) -> Graph {
         let dir = node_bin_dir();
         let params = repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
         let mut children = Vec::new();
-        for name in ["haltere_sensing", "rate_decoding"] {
+        for (name, extra) in [("haltere_sensing", sensing), ("rate_decoding", decoding)] {
             let child = Command::new(dir.join(name))
                 .arg("--ros-args")
                 .arg("--params-file")
@@ -160,15 +167,15 @@ pub struct GyroOut {
 /// (streaming integration, campaniform fields, calibrated spike decoder),
 /// without DDS or messages. Input: `(stamp ns, angular velocity FLU)`.
 pub fn embedded_gyro(samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
+    embedded_gyro_with(DecoderKind::Campaniform, samples)
+}
+
+/// [`embedded_gyro`] with the decoder `kind`, calibrated as `rate_decoding`
+/// calibrates it (`calibrate` with the default spec, then `build_decoder`).
+pub fn embedded_gyro_with(kind: DecoderKind, samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
     let p = HaltereParams::default();
     let field = CampaniformParams::default();
-    let cal = calibrate(
-        DecoderKind::Campaniform,
-        &p,
-        &field,
-        &CalibrationSpec::default(),
-    )
-    .unwrap();
+    let cal = calibrate(kind, &p, &field, &CalibrationSpec::default()).unwrap();
     let mut decoder = build_decoder(&p, &cal, None).unwrap();
     let mut stream = RateStream::new(p, StreamParams::default()).unwrap();
     let mut fields = CampaniformPair::new(&field).unwrap();

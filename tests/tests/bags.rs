@@ -212,6 +212,12 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
                 a["stroke_phase"].as_array().unwrap().len()
             );
             assert!(a["dt"].as_f64().unwrap() > 0.0);
+            let n = a["spike_counts"].as_array().unwrap().len();
+            assert_eq!(a["theta"].as_array().unwrap().len(), n);
+            assert_eq!(a["theta_dot"].as_array().unwrap().len(), n);
+            // The rclpy feeder's Imu carries (0, 0, 9.80665) m/s².
+            assert_eq!(a["has_linear_acceleration"], true);
+            assert_eq!(vec3(&a["linear_acceleration"]), [0.0, 0.0, 9.80665]);
         }
     }
 }

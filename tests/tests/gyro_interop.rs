@@ -7,7 +7,8 @@
 use std::process::Stdio;
 use std::time::Instant;
 
-use haltere_system_tests::{embedded_gyro, python, Graph};
+use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, Graph};
+use rate_decoding::DecoderKind;
 use serde_json::Value;
 
 fn read_json(path: &std::path::Path) -> Value {
@@ -31,14 +32,58 @@ fn assert_clean_exit(graph: &mut Graph) {
 /// equals the embedded pipeline's for the same samples.
 #[test]
 fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
+    feed_and_compare(80, DecoderKind::Campaniform);
+}
+
+/// (a) with `decoder:=midstroke`: the θ the afferents carry is decoded as in
+/// the embedded pipeline.
+#[test]
+fn midstroke_decoder_over_the_graph_equals_the_embedded_pipeline() {
+    feed_and_compare(84, DecoderKind::Midstroke);
+}
+
+/// (a) with `decoder:=demod`.
+#[test]
+fn demod_decoder_over_the_graph_equals_the_embedded_pipeline() {
+    feed_and_compare(85, DecoderKind::Demod);
+}
+
+/// An unknown decoder name fails `rate_decoding` at start-up, naming the
+/// parameter.
+#[test]
+fn an_invalid_decoder_name_is_refused_at_start_up() {
+    let params =
+        haltere_system_tests::repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
+    let out = std::process::Command::new(node_bin_dir().join("rate_decoding"))
+        .arg("--ros-args")
+        .arg("--params-file")
+        .arg(&params)
+        .args(["-p", "decoder:=kalman"])
+        .env("ROS_DOMAIN_ID", "86")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert!(!out.status.success(), "decoder:=kalman accepted:\n{text}");
+    assert!(
+        text.contains("decoder"),
+        "no reason naming the parameter:\n{text}"
+    );
+}
+
+/// Feeds the graph (rate_decoding with `decoder`) from rclpy and checks every
+/// output against [`embedded_gyro_with`].
+fn feed_and_compare(domain: u16, decoder: DecoderKind) {
     let started = Instant::now();
-    let mut graph = Graph::start(80, &[]);
-    let out = tmp("feed.json");
+    let arg = format!("decoder:={}", decoder.name());
+    let mut graph = Graph::start_with(domain, &[], &["-p", &arg]);
+    let out = tmp(&format!("feed_{}.json", decoder.name()));
     let status = python(
         90,
         "gyro_peer.py",
         &["feed", out.to_str().unwrap(), "1000", "0.3", "0.2"],
-        80,
+        domain,
     )
     .status()
     .unwrap();
@@ -58,9 +103,10 @@ fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
         })
         .collect();
     let received = v["received"].as_array().unwrap();
-    let expected = embedded_gyro(&sent);
+    let expected = embedded_gyro_with(decoder, &sent);
     eprintln!(
-        "sent {}, received {}, embedded {} ({:?})",
+        "{}: sent {}, received {}, embedded {} ({:?})",
+        decoder.name(),
         sent.len(),
         received.len(),
         expected.len(),
@@ -95,7 +141,9 @@ fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
         }
         assert_eq!(r["frame_id"], "base_link");
         assert_eq!(r["orientation_cov0"].as_f64(), Some(-1.0));
-        assert!(r["w_cov"][0].as_f64().unwrap() > 0.0);
+        if decoder == DecoderKind::Campaniform {
+            assert!(r["w_cov"][0].as_f64().unwrap() > 0.0);
+        }
         assert_eq!(
             r["a"][2].as_f64(),
             Some(9.80665),
@@ -188,6 +236,7 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
         "set_wrong_type",
         "set_zero_count",
         "set_bad_decoder",
+        "set_decoder_running",
     ] {
         assert_eq!(v[bad]["successful"], false, "{bad}: {}", v[bad]);
         assert!(
@@ -206,6 +255,15 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
     assert_eq!(
         v["after_invalid"],
         serde_json::json!([380.0, "nonlinear", 110])
+    );
+    // A valid decoder needs a new calibration: set at start-up only.
+    assert!(
+        v["set_decoder_running"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("read-only"),
+        "{}",
+        v["set_decoder_running"]
     );
     assert_eq!(v["set_frame_id"]["successful"], true);
     assert_eq!(

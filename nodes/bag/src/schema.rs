@@ -116,7 +116,10 @@ impl MsgType {
                 ]
                 .concat(),
             ),
-            MsgType::HaltereAfferents => (AFFERENTS, header.to_vec()),
+            MsgType::HaltereAfferents => (
+                AFFERENTS,
+                [&header[..], &[("geometry_msgs/Vector3", VECTOR3)]].concat(),
+            ),
             MsgType::HaltereState => (STATE, header.to_vec()),
             MsgType::Clock => (CLOCK, vec![("builtin_interfaces/Time", TIME)]),
             MsgType::WrenchStamped => (

@@ -322,6 +322,10 @@ pub struct CycleBatch {
     pub spikes: [Vec<u16>; 2],
     /// Stroke phase ωh·t mod 2π at the start of each step, rad.
     pub phase: Vec<f64>,
+    /// θ at the end of each step, rad, own frames, `[right, left]`.
+    pub theta: [Vec<f64>; 2],
+    /// dθ/dt at the end of each step, rad/s, own frames, `[right, left]`.
+    pub theta_dot: [Vec<f64>; 2],
 }
 
 /// Groups steps into stroke cycles `[cT, (c+1)T)` of the haltere clock.
@@ -362,9 +366,13 @@ impl CycleBatcher {
             dt: step.dt,
             spikes: [Vec::new(), Vec::new()],
             phase: Vec::new(),
+            theta: [Vec::new(), Vec::new()],
+            theta_dot: [Vec::new(), Vec::new()],
         });
-        for (v, s) in b.spikes.iter_mut().zip(spikes) {
-            v.push(s.min(u32::from(u16::MAX)) as u16);
+        for (i, s) in spikes.into_iter().enumerate() {
+            b.spikes[i].push(s.min(u32::from(u16::MAX)) as u16);
+            b.theta[i].push(step.end[i].theta);
+            b.theta_dot[i].push(step.end[i].theta_dot);
         }
         let phase = (self.omega_h * (step.t_start - cycle as f64 * self.period)).rem_euclid(TAU);
         b.phase.push(phase);
@@ -567,5 +575,8 @@ mod tests {
         assert_eq!(batches[1].spikes[1][0], 2);
         assert!(batches[1].phase[0].abs() < 1e-9);
         assert!((batches[1].phase[50] - std::f64::consts::PI).abs() < 1e-9);
+        assert_eq!(batches[1].theta[0].len(), 100);
+        assert_eq!(batches[1].theta_dot[1].len(), 100);
+        assert!(batches[1].theta[0].iter().any(|t| *t != 0.0));
     }
 }

@@ -15,7 +15,12 @@
 //! the dissertation's FRD frame (`haltere_frames::flu_to_frd`) and fed to
 //! `haltere_sensing::streaming::RateStream`, which interpolates between
 //! samples and integrates both halteres; each step's deflections go through
-//! the campaniform fields. Everything but the message plumbing is in the
+//! the campaniform fields. Each afferents message also carries θ and dθ/dt
+//! at the end of every step (own haltere frame, for the θ decoders of
+//! `rate_decoding`) and the specific force of the latest accepted input Imu
+//! (`linear_acceleration`, FLU m/s², with `has_linear_acceleration` false
+//! when that Imu marked it not provided), so that `rate_decoding` needs no
+//! subscription to the 1 kHz input. Everything but the message plumbing is in the
 //! library. Stamps that go backwards, non-finite rates and undecodable
 //! messages are rejected with a (rate-limited) log line; the node keeps its
 //! state. A change of any parameter restarts the halteres at rest.
@@ -25,7 +30,7 @@ use std::time::Duration;
 use futures::StreamExt;
 use haltere_frames::Side;
 use haltere_msgs::haltere_msgs::haltere_frame_id;
-use haltere_msgs::{HaltereAfferents, HaltereState as StateMsg, Header, Imu, Time};
+use haltere_msgs::{HaltereAfferents, HaltereState as StateMsg, Header, Imu, Time, Vector3};
 use haltere_ros::node::{run_node, StartError};
 use haltere_ros::params::FieldError;
 use haltere_ros::shutdown::shutdown_signal;
@@ -121,7 +126,15 @@ impl Sensing {
     }
 }
 
-fn afferents(batch: &CycleBatch, side: Side, num_sensilla: u32) -> HaltereAfferents {
+/// The afferents of one side of `batch`; `accel`: the specific force of the
+/// latest input Imu (m/s², FLU), if it had one.
+fn afferents(
+    batch: &CycleBatch,
+    side: Side,
+    num_sensilla: u32,
+    accel: Option<Vector3>,
+) -> HaltereAfferents {
+    let i = haltere_sensing::integrator::side_index(side);
     HaltereAfferents {
         header: Header::new(
             Time::from_nanos(batch.t0_ns).unwrap_or_default(),
@@ -131,8 +144,12 @@ fn afferents(batch: &CycleBatch, side: Side, num_sensilla: u32) -> HaltereAffere
         stroke_cycle: batch.cycle.min(u64::from(u32::MAX)) as u32,
         dt: batch.dt,
         num_sensilla,
-        spike_counts: batch.spikes[haltere_sensing::integrator::side_index(side)].clone(),
+        spike_counts: batch.spikes[i].clone(),
         stroke_phase: batch.phase.clone(),
+        theta: batch.theta[i].clone(),
+        theta_dot: batch.theta_dot[i].clone(),
+        linear_acceleration: accel.unwrap_or_default(),
+        has_linear_acceleration: accel.is_some(),
     }
 }
 
@@ -283,6 +300,8 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                     }
                     Ok(_) => {}
                 }
+                // Specific force of this, the latest accepted Imu (None: it had none).
+                let accel = haltere_ros::validate::imu_linear_acceleration(&imu).map(|(a, _)| a);
                 for (step, _) in states.drain(..) {
                     for side in [Side::Right, Side::Left] {
                         let m = state_msg(&step, side, &sensing.stream, &sample.w);
@@ -293,8 +312,8 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                 for b in batches.drain(..) {
                     cycles += 1;
                     let n = sensing.num_sensilla;
-                    publish(&pub_right, afferents(&b, Side::Right, n), &mut publish_log, &ros.log, "afferents").await;
-                    publish(&pub_left, afferents(&b, Side::Left, n), &mut publish_log, &ros.log, "afferents").await;
+                    publish(&pub_right, afferents(&b, Side::Right, n, accel), &mut publish_log, &ros.log, "afferents").await;
+                    publish(&pub_left, afferents(&b, Side::Left, n, accel), &mut publish_log, &ros.log, "afferents").await;
                 }
             }
         }

@@ -4,7 +4,6 @@
 //! | direction | topic | type | QoS |
 //! |---|---|---|---|
 //! | in | `/haltere/right/afferents`, `/haltere/left/afferents` | `haltere_msgs/msg/HaltereAfferents` | best-effort, keep-last 100 |
-//! | in (when `pass_linear_acceleration`) | `/fly/imu/truth` | `sensor_msgs/msg/Imu` | best-effort, keep-last 100 |
 //! | out | `/haltere/imu` | `sensor_msgs/msg/Imu`, one per stroke cycle | reliable, keep-last 10 |
 //!
 //! The output Imu: `header.frame_id` = parameter `frame_id` (body FLU,
@@ -14,14 +13,24 @@
 //! diagonal, `angular_velocity_variance` or, when that is negative, the
 //! quantisation variance of the calibration (one spike's worth of rate,
 //! squared, over 12); `orientation_covariance[0] = -1` (not provided);
-//! `linear_acceleration` is copied from the input Imu whose stamp is nearest
-//! when that Imu provides one, else marked not provided.
+//! `linear_acceleration` (when `pass_linear_acceleration`) is the specific
+//! force the afferents carry, i.e. that of the latest input Imu the sensing
+//! node had accepted when it published the stroke cycle, with
+//! `linear_acceleration_covariance` all zeros (unknown); when the input had
+//! none (`has_linear_acceleration` false) or the parameter is false, it is
+//! marked not provided (`linear_acceleration_covariance[0] = -1`). The node
+//! does not subscribe to the 1 kHz input Imu itself.
 //!
 //! The decoder streams integration steps; each afferent message pair (right,
 //! left) of one stroke cycle is turned back into steps with
-//! `t = stroke_cycle·T + stroke_phase₀/ωh + k·dt` on the haltere clock.
+//! `t = stroke_cycle·T + stroke_phase₀/ωh + k·dt` on the haltere clock. The
+//! state at the end of step k is `(theta[k], theta_dot[k])` (own haltere
+//! frame, as the `midstroke` and `demod` decoders expect); the state at its
+//! start is that at the end of step k − 1, across messages of consecutive
+//! cycles too (at rest before cycle 0). So all three decoders see the same
+//! steps as in the embedded pipeline (`rate_decoding::sim`).
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use futures::StreamExt;
@@ -32,7 +41,7 @@ use haltere_ros::params::FieldError;
 use haltere_ros::shutdown::shutdown_signal;
 use haltere_ros::{qos, NodeParams, RateLimited, RosNode};
 use haltere_sensing::campaniform::CampaniformParams;
-use haltere_sensing::HaltereParams;
+use haltere_sensing::{HaltereParams, HaltereState};
 use rate_decoding::{
     build_decoder, calibrate, AfferentStep, Calibration, CalibrationSpec, CycleEstimate,
     DecoderKind, RateDecoder, SideSample,
@@ -51,8 +60,10 @@ pub struct DecodingNodeParams {
     pub haltere: HaltereParams,
     /// The campaniform fields [`campaniform.*`], for the calibration.
     pub campaniform: CampaniformParams,
-    /// `campaniform` (spikes, eqs. 4-6/4-7). `midstroke` and `demod` need the
-    /// deflection θ, which the afferent topics do not carry; they are refused.
+    /// `campaniform` (spikes, eqs. 4-6/4-7), `midstroke` (the ideal
+    /// continuous mid-stroke decoder of Ch. 3) or `demod` (demodulation at ωh
+    /// and 2ωh), calibrated as in the embedded pipeline; the last two decode
+    /// the θ the afferents carry. Read-only while the node runs.
     pub decoder: DecoderKind,
     /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
     pub muscle_filter: bool,
@@ -61,7 +72,8 @@ pub struct DecodingNodeParams {
     /// Diagonal of `angular_velocity_covariance`, (rad/s)²; < 0: from the
     /// calibration.
     pub angular_velocity_variance: f64,
-    /// Copy `linear_acceleration` from the input Imu (`/fly/imu/truth`).
+    /// Pass on the input Imu's `linear_acceleration`, as carried by the
+    /// afferents (from the Imu `haltere_sensing` subscribes to).
     pub pass_linear_acceleration: bool,
 }
 
@@ -88,16 +100,6 @@ impl NodeParams for DecodingNodeParams {
         self.campaniform
             .validate()
             .map_err(|e| nested("campaniform", e))?;
-        if self.decoder != DecoderKind::Campaniform {
-            return Err(FieldError::new(
-                "decoder",
-                format!(
-                    "'{}' decodes the deflection θ, which /haltere/*/afferents does not carry; \
-                     only 'campaniform' works over the node graph (use the embedded runner for the others)",
-                    self.decoder.name()
-                ),
-            ));
-        }
         if self.frame_id.trim().is_empty() {
             return Err(FieldError::new("frame_id", "must not be empty (REP-145)"));
         }
@@ -114,6 +116,7 @@ impl NodeParams for DecodingNodeParams {
         // A new calibration takes seconds; these need a restart.
         name.starts_with("haltere.")
             || name.starts_with("campaniform.")
+            || name == "decoder"
             || name == "pass_linear_acceleration"
     }
 }
@@ -155,6 +158,10 @@ struct Decoding {
     origin_ns: Option<i64>,
     last_cycle: Option<u32>,
     pending: BTreeMap<u32, Pending>,
+    /// State at the end of the last step decoded, `[right, left]` (None
+    /// after a restart: a cycle other than 0 then starts from its own first
+    /// step's end state, which only a mid-step crossing in that step sees).
+    last_end: [Option<HaltereState>; 2],
 }
 
 impl Decoding {
@@ -167,6 +174,7 @@ impl Decoding {
             origin_ns: None,
             last_cycle: None,
             pending: BTreeMap::new(),
+            last_end: [None; 2],
         })
     }
 
@@ -176,6 +184,7 @@ impl Decoding {
         }
         self.origin_ns = None;
         self.last_cycle = None;
+        self.last_end = [None; 2];
     }
 
     /// Haltere time of step 0 of a message: `c·T + φ₀/ωh`.
@@ -188,11 +197,16 @@ impl Decoding {
     }
 
     /// Adds one side's message; returns the estimates (with their sim-time
-    /// origin) of a now complete cycle, and notes about what was dropped.
-    fn push(&mut self, m: HaltereAfferents, notes: &mut Vec<String>) -> Vec<(CycleEstimate, i64)> {
+    /// origin) of a now complete cycle with the specific force it carried,
+    /// and notes about what was dropped.
+    fn push(
+        &mut self,
+        m: HaltereAfferents,
+        notes: &mut Vec<String>,
+    ) -> (Vec<(CycleEstimate, i64)>, Option<Vector3>) {
         let side = match m.side() {
             Ok(s) => haltere_sensing::integrator::side_index(s),
-            Err(_) => return Vec::new(),
+            Err(_) => return (Vec::new(), None),
         };
         let cycle = m.stroke_cycle;
         if let Some(last) = self.last_cycle {
@@ -211,7 +225,7 @@ impl Decoding {
             .get(&cycle)
             .is_some_and(|p| p.sides.iter().all(Option::is_some));
         if !complete {
-            return Vec::new();
+            return (Vec::new(), None);
         }
         // Older incomplete cycles will never complete.
         let stale: Vec<u32> = self.pending.range(..cycle).map(|(c, _)| *c).collect();
@@ -225,13 +239,13 @@ impl Decoding {
             sides: [Some(r), Some(l)],
         } = self.pending.remove(&cycle).unwrap_or_default()
         else {
-            return Vec::new();
+            return (Vec::new(), None);
         };
         if r.len() != l.len() || (r.dt - l.dt).abs() > 1e-15 || r.header.stamp != l.header.stamp {
             notes.push(format!(
                 "stroke cycle {cycle}: left and right afferents disagree; skipped"
             ));
-            return Vec::new();
+            return (Vec::new(), None);
         }
         if let Some(last) = self.last_cycle {
             if cycle != last + 1 {
@@ -248,26 +262,39 @@ impl Decoding {
         self.origin_ns = Some(origin);
         self.last_cycle = Some(cycle);
         let mut out = Vec::new();
+        let msgs = [&r, &l];
+        let end = |i: usize, k: usize| HaltereState {
+            theta: msgs[i].theta[k],
+            theta_dot: msgs[i].theta_dot[k],
+        };
         for k in 0..r.len() {
+            let sides = [0, 1].map(|i| SideSample {
+                spikes: u32::from(msgs[i].spike_counts[k]),
+                start: if k > 0 {
+                    end(i, k - 1)
+                } else {
+                    match self.last_end[i] {
+                        Some(s) => s,
+                        // The halteres start at rest with cycle 0.
+                        None if cycle == 0 => HaltereState::default(),
+                        None => end(i, 0),
+                    }
+                },
+                end: end(i, k),
+            });
             let step = AfferentStep {
                 t_start: t_h0 + k as f64 * r.dt,
                 dt: r.dt,
-                sides: [
-                    SideSample {
-                        spikes: u32::from(r.spike_counts[k]),
-                        ..Default::default()
-                    },
-                    SideSample {
-                        spikes: u32::from(l.spike_counts[k]),
-                        ..Default::default()
-                    },
-                ],
+                sides,
             };
             if let Some(e) = self.decoder.push(&step) {
                 out.push((e, origin));
             }
         }
-        out
+        if let Some(k) = r.len().checked_sub(1) {
+            self.last_end = [end(0, k), end(1, k)].map(Some);
+        }
+        (out, r.linear_acceleration())
     }
 }
 
@@ -278,7 +305,7 @@ fn imu_of(
     muscle_filter: bool,
     frame_id: &str,
     variance: f64,
-    accel: Option<(Vector3, [f64; 9])>,
+    accel: Option<Vector3>,
 ) -> Imu {
     let body = if muscle_filter {
         e.body_filtered
@@ -298,31 +325,13 @@ fn imu_of(
     };
     m.mark_orientation_unknown();
     match accel {
-        Some((a, c)) => {
+        Some(a) => {
             m.linear_acceleration = a;
-            m.linear_acceleration_covariance = c;
+            m.linear_acceleration_covariance = [0.0; 9]; // unknown
         }
         None => m.linear_acceleration_covariance = Imu::COVARIANCE_NOT_PROVIDED,
     }
     m
-}
-
-/// Recent linear accelerations of the input Imu, by stamp.
-struct AccelHistory(VecDeque<(i64, Vector3, [f64; 9])>);
-
-impl AccelHistory {
-    fn push(&mut self, t_ns: i64, a: Vector3, c: [f64; 9]) {
-        if self.0.len() == 256 {
-            self.0.pop_front();
-        }
-        self.0.push_back((t_ns, a, c));
-    }
-    fn nearest(&self, t_ns: i64) -> Option<(Vector3, [f64; 9])> {
-        self.0
-            .iter()
-            .min_by_key(|(t, ..)| (t - t_ns).unsigned_abs())
-            .map(|(_, a, c)| (*a, *c))
-    }
 }
 
 async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
@@ -354,11 +363,6 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     )?;
     let (sub_left, left_topic) = ros
         .subscription::<HaltereAfferents>("/haltere/left/afferents", &qos::sensor_subscription())?;
-    let imu_sub = if params.pass_linear_acceleration {
-        Some(ros.subscription::<Imu>("/fly/imu/truth", &qos::sensor_subscription())?)
-    } else {
-        None
-    };
     let (imu_pub, out_topic) = ros.publisher::<Imu>("/haltere/imu", &qos::sensor_publisher())?;
     ros.log.info(format!(
         "decoding {right_topic} + {left_topic} into {out_topic}"
@@ -369,8 +373,6 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     tokio::pin!(shutdown);
     let mut right = Box::pin(sub_right.async_stream());
     let mut left = Box::pin(sub_left.async_stream());
-    let mut truth = imu_sub.as_ref().map(|(s, _)| Box::pin(s.async_stream()));
-    let mut accel = AccelHistory(VecDeque::new());
     let mut reject_log = RateLimited::new(Duration::from_secs(2));
     let mut note_log = RateLimited::new(Duration::from_secs(2));
     let mut notes = Vec::new();
@@ -392,16 +394,6 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                         variance = calibration_variance(&decoding.cal);
                     }
                     ros.log.info(format!("parameters changed: frame_id {:?}, muscle_filter {}, variance {variance:.3e}", params.frame_id, params.muscle_filter));
-                }
-                continue;
-            }
-            Some(item) = async { match truth.as_mut() { Some(t) => t.next().await, None => std::future::pending().await } } => {
-                if let Ok((imu, _)) = item {
-                    if haltere_ros::validate::check_stamp(&imu.header.stamp).is_ok() {
-                        if let Some((a, c)) = haltere_ros::validate::imu_linear_acceleration(&imu) {
-                            accel.push(imu.header.stamp.as_nanos(), a, c);
-                        }
-                    }
                 }
                 continue;
             }
@@ -433,6 +425,20 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                     Err("stroke_phase is not finite".into())
                 }
             })
+            .and_then(|()| {
+                if m.theta.iter().chain(&m.theta_dot).all(|x| x.is_finite()) {
+                    Ok(())
+                } else {
+                    Err("theta or theta_dot is not finite".into())
+                }
+            })
+            .and_then(|()| {
+                if !m.has_linear_acceleration || m.linear_acceleration.is_finite() {
+                    Ok(())
+                } else {
+                    Err("linear_acceleration is not finite".into())
+                }
+            })
         {
             if let Some(n) = reject_log.allow() {
                 ros.log.warn(format!(
@@ -441,7 +447,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             }
             continue;
         }
-        let estimates = decoding.push(m, &mut notes);
+        let (estimates, accel) = decoding.push(m, &mut notes);
         for note in notes.drain(..) {
             if let Some(n) = note_log.allow() {
                 ros.log.warn(format!("{note} ({n} more suppressed)"));
@@ -462,9 +468,8 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                 }
                 continue;
             }
-            let t_mid_ns = origin + (0.5 * (e.t_start + e.t_end) * 1e9).round() as i64;
             let a = if params.pass_linear_acceleration {
-                accel.nearest(t_mid_ns)
+                accel
             } else {
                 None
             };
