@@ -66,11 +66,11 @@ def feed(node, out, rate_hz, constant_s, ch4_s):
     )
     deadline = time.monotonic() + 40
     while time.monotonic() < deadline and (
-        pub.get_subscription_count() < 2 or node.count_publishers("/haltere/imu") < 1
+        pub.get_subscription_count() < 1 or node.count_publishers("/haltere/imu") < 1
     ):
         spin_for(node, 0.1)
-    if pub.get_subscription_count() < 2:
-        print("ERROR: the haltere nodes did not subscribe /fly/imu/truth", flush=True)
+    if pub.get_subscription_count() < 1:
+        print("ERROR: haltere_sensing did not subscribe /fly/imu/truth", flush=True)
         return 1
     spin_for(node, 1.5)  # let the Rust side finish matching our endpoints
 

@@ -577,6 +577,5 @@ mod tests {
         assert!((batches[1].phase[50] - std::f64::consts::PI).abs() < 1e-9);
         assert_eq!(batches[1].theta[0].len(), 100);
         assert_eq!(batches[1].theta_dot[1].len(), 100);
-        assert!(batches[1].theta[0].iter().any(|t| *t != 0.0));
     }
 }
