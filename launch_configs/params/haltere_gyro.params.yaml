@@ -31,11 +31,14 @@ haltere_sensing:
       reset_gap: 1.0             # s; longer gaps restart the halteres at rest
     publish_state: false         # HaltereState on /haltere/{left,right}/state
     state_decimation: 20         # steps between state messages (20 = 1 kHz)
+    include_deflection: false    # theta, theta' per step in the afferents: needed
+                                 # by decoder midstroke | demod (2.7 kB messages)
 
 rate_decoding:
   ros__parameters:
-    decoder: campaniform         # spikes, eqs. (4-6)/(4-7)
+    decoder: campaniform         # campaniform: spikes, eqs. (4-6)/(4-7) | midstroke (Ch. 3)
+                                 # | demod; the last two need include_deflection: true
     muscle_filter: false         # true: the §5.3.3 muscle-filtered estimate
     frame_id: base_link          # REP-145 sensor frame of /haltere/imu
     angular_velocity_variance: -1.0  # (rad/s)^2; < 0: from the calibration
-    pass_linear_acceleration: true   # copy it from /fly/imu/truth
+    pass_linear_acceleration: true   # from the input Imu, as the afferents carry it

@@ -4,8 +4,9 @@
 #
 # Integration step k (k = 0 .. len(spike_counts) - 1) covers the sim time
 #   t_k = header.stamp + k * dt   (s)
-# spike_counts, stroke_phase, theta and theta_dot have one entry per step and
-# the same length.
+# spike_counts and stroke_phase have one entry per step and the same length;
+# theta and theta_dot are either empty (the sensing node's default) or of
+# that length too.
 
 # stamp: sim time t_0 of step 0 (the first sample described), not the
 # publish time. frame_id: the haltere frame, "haltere_right" (frame b) or
@@ -37,19 +38,24 @@ float64[] stroke_phase
 
 # Out-of-plane deflection theta at the END of step k, rad, eq. (3-12), in the
 # haltere's OWN frame (positive = anterior on the right, posterior on the
-# left), the convention of HaltereState.theta. The campaniform field of the
-# left haltere sees the mirrored value; theta[k] is the deflection the field
-# was stepped with for spike_counts[k], before that mirroring.
+# left), the convention of HaltereState.theta: the deflection the field was
+# stepped with for spike_counts[k], before the left field's mirroring.
+# Empty unless the sensing node's include_deflection parameter is true (the
+# midstroke and demod decoders need it).
 float64[] theta
 
-# d(theta)/dt at the end of step k, rad/s, own frame (as theta).
+# d(theta)/dt at the end of step k, rad/s, own frame; empty exactly when
+# theta is.
 float64[] theta_dot
 
-# Specific force of the latest input Imu received when this message was
-# published (sensor_msgs/Imu linear_acceleration), m/s^2, body FLU (REP-103).
-# All zeros when has_linear_acceleration is false.
+# Specific force of the latest input Imu accepted when this message was
+# published (its sensor_msgs/Imu linear_acceleration), m/s^2, body FLU
+# (REP-103), so that the decoder can pass it on without subscribing to the
+# input itself.
 geometry_msgs/Vector3 linear_acceleration
 
-# Whether that input Imu provided linear_acceleration
-# (linear_acceleration_covariance[0] != -1 and the values finite).
-bool has_linear_acceleration
+# That Imu's linear_acceleration_covariance, (m/s^2)^2, row-major about the
+# FLU axes, with the sensor_msgs/Imu conventions: element 0 = -1 means the
+# input did not provide a linear acceleration (then linear_acceleration is
+# zero), all zeros means provided with unknown covariance.
+float64[9] linear_acceleration_covariance

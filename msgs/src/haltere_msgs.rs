@@ -4,15 +4,16 @@
 use haltere_frames::Side;
 use serde::{Deserialize, Serialize};
 
-use crate::{ros_type, Header, Time, Vector3};
+use crate::{ros_type, Header, Imu, Time, Vector3};
 
 /// `haltere_msgs/msg/HaltereAfferents` (`msg/HaltereAfferents.msg`): the
 /// campaniform afferent spikes of one haltere over one stroke cycle, one
 /// entry per integration step.
 ///
-/// Step `k` is at sim time `header.stamp + k·dt`; `spike_counts`,
-/// `stroke_phase`, `theta` and `theta_dot` have the same length.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+/// Step `k` is at sim time `header.stamp + k·dt`; `spike_counts` and
+/// `stroke_phase` have the same length, `theta` and `theta_dot` too or are
+/// both empty (the sensing node's default, `include_deflection: false`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HaltereAfferents {
     /// `stamp`: sim time of step 0; `frame_id`: `haltere_right` (frame b) or
     /// `haltere_left` (frame c).
@@ -34,14 +35,35 @@ pub struct HaltereAfferents {
     /// Deflection θ at the end of each step, rad, eq. (3-12), in the
     /// haltere's own frame (positive = anterior on the right, posterior on
     /// the left; as [`HaltereState::theta`]), before the left field's mirror.
+    /// Empty when the sender does not include it.
     pub theta: Vec<f64>,
-    /// dθ/dt at the end of each step, rad/s, own frame.
+    /// dθ/dt at the end of each step, rad/s, own frame; empty with `theta`.
     pub theta_dot: Vec<f64>,
     /// Specific force of the latest input Imu, m/s², body FLU (REP-103); zero
-    /// when [`Self::has_linear_acceleration`] is false.
+    /// when that Imu did not provide it.
     pub linear_acceleration: Vector3,
-    /// Whether that Imu provided it (`linear_acceleration_covariance[0] != -1`).
-    pub has_linear_acceleration: bool,
+    /// That Imu's `linear_acceleration_covariance`, (m/s²)², row-major FLU;
+    /// `[0] = −1`: not provided ([`Imu::COVARIANCE_NOT_PROVIDED`], the
+    /// [`Default`]).
+    pub linear_acceleration_covariance: [f64; 9],
+}
+
+impl Default for HaltereAfferents {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            side: String::new(),
+            stroke_cycle: 0,
+            dt: 0.0,
+            num_sensilla: 0,
+            spike_counts: Vec::new(),
+            stroke_phase: Vec::new(),
+            theta: Vec::new(),
+            theta_dot: Vec::new(),
+            linear_acceleration: Vector3::default(),
+            linear_acceleration_covariance: Imu::COVARIANCE_NOT_PROVIDED,
+        }
+    }
 }
 ros_type!(HaltereAfferents, "haltere_msgs", "HaltereAfferents");
 
@@ -143,17 +165,19 @@ impl HaltereAfferents {
     }
 
     /// Checks the invariants the `.msg` states: a known side, `dt > 0`, and
-    /// one stroke phase, θ and θ' per spike count.
+    /// one stroke phase per spike count, and θ, θ' either absent (both
+    /// empty) or one per spike count too.
     pub fn validate(&self) -> Result<(), AfferentsError> {
         self.side()?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(AfferentsError::Dt(self.dt));
         }
-        for (field, other) in [
-            ("stroke_phase", self.stroke_phase.len()),
-            ("theta", self.theta.len()),
-            ("theta_dot", self.theta_dot.len()),
-        ] {
+        let mut lengths = vec![("stroke_phase", self.stroke_phase.len())];
+        if self.has_deflection() || !self.theta_dot.is_empty() {
+            lengths.push(("theta", self.theta.len()));
+            lengths.push(("theta_dot", self.theta_dot.len()));
+        }
+        for (field, other) in lengths {
             if other != self.spike_counts.len() {
                 return Err(AfferentsError::Lengths {
                     field,
@@ -165,10 +189,27 @@ impl HaltereAfferents {
         Ok(())
     }
 
-    /// The linear acceleration of the input Imu (m/s², FLU), if it had one.
-    pub fn linear_acceleration(&self) -> Option<Vector3> {
-        self.has_linear_acceleration
-            .then_some(self.linear_acceleration)
+    /// Whether θ and θ' are included (`theta` not empty).
+    pub fn has_deflection(&self) -> bool {
+        !self.theta.is_empty()
+    }
+
+    /// The linear acceleration of the input Imu (m/s², FLU) and its
+    /// covariance, if that Imu provided one.
+    pub fn linear_acceleration(&self) -> Option<(Vector3, [f64; 9])> {
+        (self.linear_acceleration_covariance[0] != -1.0).then_some((
+            self.linear_acceleration,
+            self.linear_acceleration_covariance,
+        ))
+    }
+
+    /// Sets [`Self::linear_acceleration`] and its covariance; `None`: not
+    /// provided.
+    pub fn set_linear_acceleration(&mut self, a: Option<(Vector3, [f64; 9])>) {
+        (
+            self.linear_acceleration,
+            self.linear_acceleration_covariance,
+        ) = a.unwrap_or((Vector3::default(), Imu::COVARIANCE_NOT_PROVIDED));
     }
 }
 
@@ -212,7 +253,7 @@ mod tests {
                 y: 0.0,
                 z: 9.80665,
             },
-            has_linear_acceleration: true,
+            linear_acceleration_covariance: [0.0; 9],
         }
     }
 
@@ -248,9 +289,22 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("theta_dot has 4"));
+        // θ and θ' may be left out together, not one of them.
         let mut a = afferents();
-        assert_eq!(a.linear_acceleration().map(|v| v.z), Some(9.80665));
-        a.has_linear_acceleration = false;
+        a.theta.clear();
+        a.theta_dot.clear();
+        assert!(a.validate().is_ok() && !a.has_deflection());
+        a.theta_dot.push(0.0);
+        assert!(a
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("theta has 0"));
+        let mut a = afferents();
+        assert_eq!(a.linear_acceleration().map(|(v, _)| v.z), Some(9.80665));
+        a.set_linear_acceleration(None);
         assert_eq!(a.linear_acceleration(), None);
+        assert_eq!(a.linear_acceleration.z, 0.0);
+        assert_eq!(HaltereAfferents::default().linear_acceleration(), None);
     }
 }

@@ -177,7 +177,7 @@ fn afferents() -> HaltereAfferents {
             y: -0.25,
             z: 9.80665,
         },
-        has_linear_acceleration: true,
+        linear_acceleration_covariance: [0.01, 0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.04],
     }
 }
 

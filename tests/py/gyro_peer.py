@@ -77,6 +77,7 @@ def feed(node, out, rate_hz, constant_s, ch4_s):
     n = int(round((constant_s + ch4_s) * rate_hz)) + 1
     period = 1.0 / rate_hz
     sent = []
+    print("streaming", flush=True)
     t0 = time.monotonic()
     for i in range(n):
         t = i * period

@@ -100,19 +100,51 @@ impl Graph {
     /// and `decoding` arguments for `rate_decoding` (e.g.
     /// `["-p", "decoder:=midstroke"]`).
     pub fn start_with(domain: u16, sensing: &[&str], decoding: &[&str]) -> Graph {
+        Self::spawn(domain, sensing, decoding, None, &[])
+    }
+
+    /// As [`Self::start_with`], with extra environment variables for both
+    /// nodes (e.g. `ROS_AUTOMATIC_DISCOVERY_RANGE`).
+    pub fn start_in_env(
+        domain: u16,
+        sensing: &[&str],
+        decoding: &[&str],
+        env: &[(&str, &str)],
+    ) -> Graph {
+        Self::spawn(domain, sensing, decoding, None, env)
+    }
+
+    /// As [`Self::start_with`], with each node's stdout and stderr written
+    /// to `log_dir/<node>.log` instead of the test's terminal.
+    pub fn start_logged(domain: u16, sensing: &[&str], decoding: &[&str], log_dir: &Path) -> Graph {
+        Self::spawn(domain, sensing, decoding, Some(log_dir), &[])
+    }
+
+    fn spawn(
+        domain: u16,
+        sensing: &[&str],
+        decoding: &[&str],
+        log_dir: Option<&Path>,
+        env: &[(&str, &str)],
+    ) -> Graph {
         let dir = node_bin_dir();
         let params = repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
         let mut children = Vec::new();
         for (name, extra) in [("haltere_sensing", sensing), ("rate_decoding", decoding)] {
-            let child = Command::new(dir.join(name))
-                .arg("--ros-args")
+            let mut cmd = Command::new(dir.join(name));
+            cmd.arg("--ros-args")
                 .arg("--params-file")
                 .arg(&params)
                 .args(extra)
                 .env("ROS_DOMAIN_ID", domain.to_string())
-                .stdin(Stdio::null())
-                .spawn()
-                .unwrap_or_else(|e| panic!("start {name}: {e}"));
+                .envs(env.iter().copied())
+                .stdin(Stdio::null());
+            if let Some(d) = log_dir {
+                std::fs::create_dir_all(d).unwrap();
+                let log = std::fs::File::create(d.join(format!("{name}.log"))).unwrap();
+                cmd.stdout(log.try_clone().unwrap()).stderr(log);
+            }
+            let child = cmd.spawn().unwrap_or_else(|e| panic!("start {name}: {e}"));
             children.push((name.to_owned(), child));
         }
         Graph { children }

@@ -212,12 +212,15 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
                 a["stroke_phase"].as_array().unwrap().len()
             );
             assert!(a["dt"].as_f64().unwrap() > 0.0);
-            let n = a["spike_counts"].as_array().unwrap().len();
-            assert_eq!(a["theta"].as_array().unwrap().len(), n);
-            assert_eq!(a["theta_dot"].as_array().unwrap().len(), n);
-            // The rclpy feeder's Imu carries (0, 0, 9.80665) m/s².
-            assert_eq!(a["has_linear_acceleration"], true);
+            // θ, θ' are left out by default (include_deflection: false).
+            assert_eq!(a["theta"].as_array().unwrap().len(), 0);
+            assert_eq!(a["theta_dot"].as_array().unwrap().len(), 0);
+            // The rclpy feeder's Imu carries (0, 0, 9.80665) m/s², covariance
+            // all zeros ("unknown", not the -1 of "not provided").
             assert_eq!(vec3(&a["linear_acceleration"]), [0.0, 0.0, 9.80665]);
+            let cov = a["linear_acceleration_covariance"].as_array().unwrap();
+            assert_eq!(cov.len(), 9);
+            assert!(cov.iter().all(|c| c.as_f64() == Some(0.0)), "{cov:?}");
         }
     }
 }

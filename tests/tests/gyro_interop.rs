@@ -32,20 +32,55 @@ fn assert_clean_exit(graph: &mut Graph) {
 /// equals the embedded pipeline's for the same samples.
 #[test]
 fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
-    feed_and_compare(80, DecoderKind::Campaniform);
+    feed_and_compare(80, DecoderKind::Campaniform, &[]);
 }
 
-/// (a) with `decoder:=midstroke`: the θ the afferents carry is decoded as in
-/// the embedded pipeline.
+/// (a) with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` for both nodes and the
+/// rclpy peer: our participants advertise loopback only, and rclpy still
+/// finds them and gets the same rates.
+#[test]
+fn the_localhost_discovery_range_talks_to_rclpy() {
+    feed_and_compare(
+        88,
+        DecoderKind::Campaniform,
+        &[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")],
+    );
+}
+
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE=OFF` has no RustDDS equivalent: the node
+/// refuses to start and names the variable (exit code 2).
+#[test]
+fn an_unsupported_discovery_range_is_refused_at_start_up() {
+    let params =
+        haltere_system_tests::repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
+    let out = std::process::Command::new(node_bin_dir().join("haltere_sensing"))
+        .args(["--ros-args", "--params-file"])
+        .arg(&params)
+        .env("ROS_DOMAIN_ID", "89")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(
+        text.contains("ROS_AUTOMATIC_DISCOVERY_RANGE=\"OFF\""),
+        "{text}"
+    );
+}
+
+/// (a) with `decoder:=midstroke` (and `include_deflection:=true` on the
+/// sensing node): the θ the afferents carry is decoded as in the embedded
+/// pipeline.
 #[test]
 fn midstroke_decoder_over_the_graph_equals_the_embedded_pipeline() {
-    feed_and_compare(84, DecoderKind::Midstroke);
+    feed_and_compare(84, DecoderKind::Midstroke, &[]);
 }
 
 /// (a) with `decoder:=demod`.
 #[test]
 fn demod_decoder_over_the_graph_equals_the_embedded_pipeline() {
-    feed_and_compare(85, DecoderKind::Demod);
+    feed_and_compare(85, DecoderKind::Demod, &[]);
 }
 
 /// An unknown decoder name fails `rate_decoding` at start-up, naming the
@@ -72,19 +107,55 @@ fn an_invalid_decoder_name_is_refused_at_start_up() {
     );
 }
 
-/// Feeds the graph (rate_decoding with `decoder`) from rclpy and checks every
-/// output against [`embedded_gyro_with`].
-fn feed_and_compare(domain: u16, decoder: DecoderKind) {
+/// `decoder:=midstroke` while `haltere_sensing` leaves θ out of the afferents
+/// (its default): `rate_decoding` says what to set, publishes nothing it
+/// cannot decode, and keeps running (clean exit on SIGINT).
+#[test]
+fn a_theta_decoder_without_theta_in_the_afferents_says_how_to_enable_it() {
+    let domain = 87;
+    let logs = tmp("no_deflection_logs");
+    let mut graph = Graph::start_logged(domain, &[], &["-p", "decoder:=midstroke"], &logs);
+    let out = tmp("feed_no_deflection.json");
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "0.3", "0"],
+        domain,
+    )
+    .status()
+    .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    let v = read_json(&out);
+    assert_eq!(v["sent"].as_array().unwrap().len(), 301);
+    assert_eq!(v["received"].as_array().unwrap().len(), 0);
+    let log = std::fs::read_to_string(logs.join("rate_decoding.log")).unwrap();
+    assert!(
+        log.contains("decoder 'midstroke' decodes the deflection")
+            && log.contains("include_deflection:=true"),
+        "rate_decoding log:\n{log}"
+    );
+}
+
+/// Feeds the graph (rate_decoding with `decoder`; haltere_sensing with
+/// `include_deflection` when the decoder reads θ) from rclpy and checks every
+/// output against [`embedded_gyro_with`]; `env` goes to the nodes and to rclpy.
+fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
     let started = Instant::now();
     let arg = format!("decoder:={}", decoder.name());
-    let mut graph = Graph::start_with(domain, &[], &["-p", &arg]);
-    let out = tmp(&format!("feed_{}.json", decoder.name()));
+    let sensing: &[&str] = match decoder {
+        DecoderKind::Campaniform => &[],
+        _ => &["-p", "include_deflection:=true"],
+    };
+    let mut graph = Graph::start_in_env(domain, sensing, &["-p", &arg], env);
+    let out = tmp(&format!("feed_{}_{domain}.json", decoder.name()));
     let status = python(
         90,
         "gyro_peer.py",
         &["feed", out.to_str().unwrap(), "1000", "0.3", "0.2"],
         domain,
     )
+    .envs(env.iter().copied())
     .status()
     .unwrap();
     assert_clean_exit(&mut graph);
@@ -114,19 +185,23 @@ fn feed_and_compare(domain: u16, decoder: DecoderKind) {
     );
     // 0.5 s = 100 stroke cycles; the embedded run may close one or two more
     // at the end (the node publishes a cycle's afferents when the next starts).
+    // A best-effort hop may lose a sample or two; each one received is matched
+    // to the embedded output of the same stamp.
     assert!(
         received.len() >= 95 && received.len() <= expected.len(),
         "{} vs {}",
         received.len(),
         expected.len()
     );
-    for (i, (r, e)) in received.iter().zip(&expected).enumerate() {
+    let mut last_stamp = i64::MIN;
+    for (i, r) in received.iter().enumerate() {
         let stamp = r["stamp_ns"].as_i64().unwrap();
-        assert!(
-            (stamp - e.stamp_ns).abs() <= 1_000,
-            "output {i}: stamp {stamp} vs {}",
-            e.stamp_ns
-        );
+        assert!(stamp > last_stamp, "output {i}: stamps not increasing");
+        last_stamp = stamp;
+        let e = expected
+            .iter()
+            .find(|e| (stamp - e.stamp_ns).abs() <= 1_000)
+            .unwrap_or_else(|| panic!("output {i}: stamp {stamp} not in the embedded output"));
         let w: Vec<f64> = r["w"]
             .as_array()
             .unwrap()

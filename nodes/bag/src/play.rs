@@ -11,9 +11,7 @@ use std::future::Future;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher,
-};
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher};
 
 use crate::cdr::{from_cdr, with_msg_type};
 use crate::writer::BagError;
@@ -101,8 +99,7 @@ pub async fn play(
         )));
     }
     let bag = read_bag(&opts.dir)?;
-    let context = Context::with_options(ContextOptions::new().domain_id(opts.domain_id))
-        .map_err(ros("create the DDS context"))?;
+    let context = haltere_ros::dds_context(opts.domain_id).map_err(BagError::Ros)?;
     let mut node = context
         .new_node(
             NodeName::new("/", &opts.node_name).map_err(ros("node name"))?,

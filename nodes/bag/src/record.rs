@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use futures::StreamExt;
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions};
 use tokio::sync::mpsc;
 
 use crate::cdr::{to_cdr, with_msg_type};
@@ -152,8 +152,7 @@ pub async fn record(
         return Err(BagError::Invalid("no topics to record".into()));
     }
     let mut writer = BagWriter::create(&opts.dir)?;
-    let context = Context::with_options(ContextOptions::new().domain_id(opts.domain_id))
-        .map_err(ros("create the DDS context"))?;
+    let context = haltere_ros::dds_context(opts.domain_id).map_err(BagError::Ros)?;
     let mut node = context
         .new_node(
             NodeName::new("/", &opts.node_name).map_err(ros("node name"))?,

@@ -1,21 +1,96 @@
-//! The DDS domain id.
+//! The DDS domain id and discovery range, from the environment as rcl reads
+//! them, and the DDS context built from both.
 //!
-//! ros2-client 0.12's `Context::new()` always joins domain 0; rcl reads
-//! `ROS_DOMAIN_ID`. We read it ourselves and pass it to
-//! `ContextOptions::domain_id`.
+//! * ros2-client 0.12's `Context::new()` always joins domain 0; rcl reads
+//!   `ROS_DOMAIN_ID`. We read it ourselves.
+//! * ros2-client has no notion of `ROS_AUTOMATIC_DISCOVERY_RANGE` (nor of the
+//!   older `ROS_LOCALHOST_ONLY`). With `LOCALHOST` we build the RustDDS
+//!   participant with only `127.0.0.1` as its interface, so it advertises,
+//!   and is sent to, the loopback locator alone. Under the default (`SUBNET`)
+//!   it advertises every interface: on a machine with loopback and one NIC a
+//!   Fast DDS peer then sends each sample to each advertised locator and the
+//!   node receives and discards the copies, which about doubles its CPU use
+//!   (measured in `docs/ros_benchmarks.md`).
+
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::Context;
 
 /// Largest domain id ROS 2 accepts (rmw: 232 with the default port mapping).
 pub const MAX_DOMAIN_ID: u16 = 232;
 
-/// Why `ROS_DOMAIN_ID` is unusable.
+/// Why `ROS_DOMAIN_ID` or the discovery range is unusable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DomainIdError {
     #[error("ROS_DOMAIN_ID={0:?} is not a whole number")]
     NotANumber(String),
     #[error("ROS_DOMAIN_ID={0} is out of the range 0..=232 that ROS 2 allows")]
     OutOfRange(u64),
-    #[error("ROS_DOMAIN_ID is not valid unicode")]
-    NotUnicode,
+    #[error("{0} is not valid unicode")]
+    NotUnicode(&'static str),
+    #[error(
+        "ROS_AUTOMATIC_DISCOVERY_RANGE={0:?} is not supported here: use SUBNET (the default), \
+         LOCALHOST or SYSTEM_DEFAULT"
+    )]
+    DiscoveryRange(String),
+}
+
+/// How far discovery reaches (`ROS_AUTOMATIC_DISCOVERY_RANGE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DiscoveryRange {
+    /// Every interface (rcl's default; also `SYSTEM_DEFAULT`, which for
+    /// RustDDS is the same).
+    #[default]
+    Subnet,
+    /// Loopback only: peers on this host.
+    Localhost,
+}
+
+/// The discovery range from the values of `ROS_AUTOMATIC_DISCOVERY_RANGE`
+/// and `ROS_LOCALHOST_ONLY`, as rcl (Iron and later) combines them: an
+/// unset or empty range means `LOCALHOST` when `ROS_LOCALHOST_ONLY=1`, else
+/// `SUBNET`. `OFF` (no discovery beyond the process) has no RustDDS
+/// equivalent and is refused, as is any other value.
+pub fn parse_discovery_range(
+    range: Option<&str>,
+    localhost_only: Option<&str>,
+) -> Result<DiscoveryRange, DomainIdError> {
+    match range.map(str::trim).unwrap_or("") {
+        "" if localhost_only.map(str::trim) == Some("1") => Ok(DiscoveryRange::Localhost),
+        "" | "SUBNET" | "SYSTEM_DEFAULT" => Ok(DiscoveryRange::Subnet),
+        "LOCALHOST" => Ok(DiscoveryRange::Localhost),
+        other => Err(DomainIdError::DiscoveryRange(other.to_owned())),
+    }
+}
+
+fn env_var(name: &'static str) -> Result<Option<String>, DomainIdError> {
+    match std::env::var(name) {
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(_)) => Err(DomainIdError::NotUnicode(name)),
+        Ok(s) => Ok(Some(s)),
+    }
+}
+
+/// The discovery range from the environment.
+pub fn discovery_range_from_env() -> Result<DiscoveryRange, DomainIdError> {
+    parse_discovery_range(
+        env_var("ROS_AUTOMATIC_DISCOVERY_RANGE")?.as_deref(),
+        env_var("ROS_LOCALHOST_ONLY")?.as_deref(),
+    )
+}
+
+/// A ros2-client context on `domain_id` with the discovery range of the
+/// environment; the error says what failed.
+pub fn dds_context(domain_id: u16) -> Result<Context, String> {
+    let range = discovery_range_from_env().map_err(|e| e.to_string())?;
+    let mut builder = DomainParticipantBuilder::new(domain_id);
+    if range == DiscoveryRange::Localhost {
+        builder = builder.with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])]);
+    }
+    let participant = builder
+        .build()
+        .map_err(|e| format!("create the DDS participant on domain {domain_id}: {e:?}"))?;
+    Context::from_domain_participant(participant)
+        .map_err(|e| format!("create the DDS context: {e:?}"))
 }
 
 /// Parses a `ROS_DOMAIN_ID` value; empty means 0, as in rcl.
@@ -37,7 +112,7 @@ pub fn parse_domain_id(s: &str) -> Result<u16, DomainIdError> {
 pub fn domain_id_from_env() -> Result<u16, DomainIdError> {
     match std::env::var("ROS_DOMAIN_ID") {
         Err(std::env::VarError::NotPresent) => Ok(0),
-        Err(std::env::VarError::NotUnicode(_)) => Err(DomainIdError::NotUnicode),
+        Err(std::env::VarError::NotUnicode(_)) => Err(DomainIdError::NotUnicode("ROS_DOMAIN_ID")),
         Ok(s) => parse_domain_id(&s),
     }
 }
@@ -60,5 +135,32 @@ mod tests {
             parse_domain_id("seven"),
             Err(DomainIdError::NotANumber(_))
         ));
+    }
+
+    #[test]
+    fn discovery_ranges_follow_rcl() {
+        use DiscoveryRange::*;
+        assert_eq!(parse_discovery_range(None, None), Ok(Subnet));
+        assert_eq!(parse_discovery_range(Some(""), None), Ok(Subnet));
+        assert_eq!(parse_discovery_range(Some("SUBNET"), None), Ok(Subnet));
+        assert_eq!(
+            parse_discovery_range(Some("SYSTEM_DEFAULT"), None),
+            Ok(Subnet)
+        );
+        assert_eq!(
+            parse_discovery_range(Some(" LOCALHOST "), None),
+            Ok(Localhost)
+        );
+        // The deprecated ROS_LOCALHOST_ONLY applies only when the range is unset.
+        assert_eq!(parse_discovery_range(None, Some("1")), Ok(Localhost));
+        assert_eq!(parse_discovery_range(None, Some("0")), Ok(Subnet));
+        assert_eq!(parse_discovery_range(Some("SUBNET"), Some("1")), Ok(Subnet));
+        for bad in ["OFF", "localhost", "LAN"] {
+            let e = parse_discovery_range(Some(bad), None).unwrap_err();
+            assert!(
+                e.to_string().contains("ROS_AUTOMATIC_DISCOVERY_RANGE"),
+                "{e}"
+            );
+        }
     }
 }

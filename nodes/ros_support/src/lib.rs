@@ -35,7 +35,7 @@ pub mod validate;
 
 pub use args::NodeArgs;
 pub use clock::NodeClock;
-pub use domain::domain_id_from_env;
+pub use domain::{dds_context, domain_id_from_env, DiscoveryRange};
 pub use log::{Logger, RateLimited};
 pub use node::RosNode;
 pub use params::{NodeParams, ParamHandle, ParamsError};

@@ -1,8 +1,7 @@
 //! [`RosNode`]: a ros2-client node set up the way every haltere node needs.
 
 use ros2_client::{
-    Context, ContextOptions, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher,
-    QosProfile, Subscription,
+    Context, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile, Subscription,
 };
 
 use crate::args::NodeArgs;
@@ -83,8 +82,8 @@ impl<P: NodeParams> RosNode<P> {
             })?;
 
         let domain_id = crate::domain::domain_id_from_env()?;
-        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
-            .map_err(ros("create the DDS context"))?;
+        crate::domain::discovery_range_from_env()?;
+        let context = crate::domain::dds_context(domain_id).map_err(StartError::Ros)?;
 
         let handle = ParamHandle::new(loaded.params.clone());
         let declared = to_parameters(&loaded.params).map_err(crate::params::ParamsError::Struct)?;

@@ -15,12 +15,13 @@
 //! the dissertation's FRD frame (`haltere_frames::flu_to_frd`) and fed to
 //! `haltere_sensing::streaming::RateStream`, which interpolates between
 //! samples and integrates both halteres; each step's deflections go through
-//! the campaniform fields. Each afferents message also carries θ and dθ/dt
-//! at the end of every step (own haltere frame, for the θ decoders of
-//! `rate_decoding`) and the specific force of the latest accepted input Imu
-//! (`linear_acceleration`, FLU m/s², with `has_linear_acceleration` false
-//! when that Imu marked it not provided), so that `rate_decoding` needs no
-//! subscription to the 1 kHz input. Everything but the message plumbing is in the
+//! the campaniform fields. Each afferents message also carries the specific
+//! force of the latest accepted input Imu
+//! (`linear_acceleration`, FLU m/s², and its covariance, `[0] = −1` when
+//! that Imu marked it not provided), so that `rate_decoding` needs no
+//! subscription to the 1 kHz input, and, with `include_deflection`, θ and
+//! dθ/dt at the end of every step (own haltere frame, for the `midstroke`
+//! and `demod` decoders of `rate_decoding`). Everything but the message plumbing is in the
 //! library. Stamps that go backwards, non-finite rates and undecodable
 //! messages are rejected with a (rate-limited) log line; the node keeps its
 //! state. A change of any parameter restarts the halteres at rest.
@@ -65,6 +66,11 @@ pub struct SensingNodeParams {
     pub publish_state: bool,
     /// Publish the state every this many RK4 steps (≥ 1) [`state_decimation`].
     pub state_decimation: u32,
+    /// Fill `theta` / `theta_dot` of the afferents [`include_deflection`], as
+    /// the `midstroke` and `demod` decoders of `rate_decoding` need. Off by
+    /// default: θ and θ' take a message from about 1.1 kB to 2.7 kB at the
+    /// default 100 steps per cycle, which RustDDS then sends in fragments.
+    pub include_deflection: bool,
 }
 
 impl Default for SensingNodeParams {
@@ -75,6 +81,7 @@ impl Default for SensingNodeParams {
             stream: StreamParams::default(),
             publish_state: false,
             state_decimation: 20,
+            include_deflection: false,
         }
     }
 }
@@ -127,15 +134,17 @@ impl Sensing {
 }
 
 /// The afferents of one side of `batch`; `accel`: the specific force of the
-/// latest input Imu (m/s², FLU), if it had one.
+/// latest input Imu (m/s², FLU) with its covariance, if it had one; θ and θ'
+/// only when `deflection`.
 fn afferents(
     batch: &CycleBatch,
     side: Side,
     num_sensilla: u32,
-    accel: Option<Vector3>,
+    accel: Option<(Vector3, [f64; 9])>,
+    deflection: bool,
 ) -> HaltereAfferents {
     let i = haltere_sensing::integrator::side_index(side);
-    HaltereAfferents {
+    let mut m = HaltereAfferents {
         header: Header::new(
             Time::from_nanos(batch.t0_ns).unwrap_or_default(),
             haltere_frame_id(side),
@@ -146,11 +155,20 @@ fn afferents(
         num_sensilla,
         spike_counts: batch.spikes[i].clone(),
         stroke_phase: batch.phase.clone(),
-        theta: batch.theta[i].clone(),
-        theta_dot: batch.theta_dot[i].clone(),
-        linear_acceleration: accel.unwrap_or_default(),
-        has_linear_acceleration: accel.is_some(),
-    }
+        theta: if deflection {
+            batch.theta[i].clone()
+        } else {
+            Vec::new()
+        },
+        theta_dot: if deflection {
+            batch.theta_dot[i].clone()
+        } else {
+            Vec::new()
+        },
+        ..Default::default()
+    };
+    m.set_linear_acceleration(accel);
+    m
 }
 
 /// The state of one haltere at the end of `step`, with the body rate `w`
@@ -301,7 +319,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                     Ok(_) => {}
                 }
                 // Specific force of this, the latest accepted Imu (None: it had none).
-                let accel = haltere_ros::validate::imu_linear_acceleration(&imu).map(|(a, _)| a);
+                let accel = haltere_ros::validate::imu_linear_acceleration(&imu);
                 for (step, _) in states.drain(..) {
                     for side in [Side::Right, Side::Left] {
                         let m = state_msg(&step, side, &sensing.stream, &sample.w);
@@ -311,9 +329,9 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                 }
                 for b in batches.drain(..) {
                     cycles += 1;
-                    let n = sensing.num_sensilla;
-                    publish(&pub_right, afferents(&b, Side::Right, n, accel), &mut publish_log, &ros.log, "afferents").await;
-                    publish(&pub_left, afferents(&b, Side::Left, n, accel), &mut publish_log, &ros.log, "afferents").await;
+                    let (n, d) = (sensing.num_sensilla, params.include_deflection);
+                    publish(&pub_right, afferents(&b, Side::Right, n, accel, d), &mut publish_log, &ros.log, "afferents").await;
+                    publish(&pub_left, afferents(&b, Side::Left, n, accel, d), &mut publish_log, &ros.log, "afferents").await;
                 }
             }
         }

@@ -15,10 +15,9 @@
 //! squared, over 12); `orientation_covariance[0] = -1` (not provided);
 //! `linear_acceleration` (when `pass_linear_acceleration`) is the specific
 //! force the afferents carry, i.e. that of the latest input Imu the sensing
-//! node had accepted when it published the stroke cycle, with
-//! `linear_acceleration_covariance` all zeros (unknown); when the input had
-//! none (`has_linear_acceleration` false) or the parameter is false, it is
-//! marked not provided (`linear_acceleration_covariance[0] = -1`). The node
+//! node had accepted when it published the stroke cycle, with that Imu's
+//! `linear_acceleration_covariance`; when the input had none or the
+//! parameter is false, it is marked not provided (`linear_acceleration_covariance[0] = -1`). The node
 //! does not subscribe to the 1 kHz input Imu itself.
 //!
 //! The decoder streams integration steps; each afferent message pair (right,
@@ -63,7 +62,8 @@ pub struct DecodingNodeParams {
     /// `campaniform` (spikes, eqs. 4-6/4-7), `midstroke` (the ideal
     /// continuous mid-stroke decoder of Ch. 3) or `demod` (demodulation at ωh
     /// and 2ωh), calibrated as in the embedded pipeline; the last two decode
-    /// the θ the afferents carry. Read-only while the node runs.
+    /// the θ the afferents carry only when `haltere_sensing` runs with
+    /// `include_deflection: true`. Read-only while the node runs.
     pub decoder: DecoderKind,
     /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
     pub muscle_filter: bool,
@@ -149,6 +149,10 @@ struct Pending {
     sides: [Option<HaltereAfferents>; 2],
 }
 
+/// Linear acceleration (m/s², FLU) and its covariance, as `sensor_msgs/Imu`
+/// carries them.
+type SpecificForce = (Vector3, [f64; 9]);
+
 /// The decoding state: the decoder, and where the haltere clock's zero is.
 struct Decoding {
     params: HaltereParams,
@@ -203,7 +207,7 @@ impl Decoding {
         &mut self,
         m: HaltereAfferents,
         notes: &mut Vec<String>,
-    ) -> (Vec<(CycleEstimate, i64)>, Option<Vector3>) {
+    ) -> (Vec<(CycleEstimate, i64)>, Option<SpecificForce>) {
         let side = match m.side() {
             Ok(s) => haltere_sensing::integrator::side_index(s),
             Err(_) => return (Vec::new(), None),
@@ -263,9 +267,14 @@ impl Decoding {
         self.last_cycle = Some(cycle);
         let mut out = Vec::new();
         let msgs = [&r, &l];
-        let end = |i: usize, k: usize| HaltereState {
-            theta: msgs[i].theta[k],
-            theta_dot: msgs[i].theta_dot[k],
+        // Without θ in the message (the campaniform decoder reads only
+        // spikes) the state is left at rest.
+        let end = |i: usize, k: usize| match msgs[i].has_deflection() {
+            true => HaltereState {
+                theta: msgs[i].theta[k],
+                theta_dot: msgs[i].theta_dot[k],
+            },
+            false => HaltereState::default(),
         };
         for k in 0..r.len() {
             let sides = [0, 1].map(|i| SideSample {
@@ -305,7 +314,7 @@ fn imu_of(
     muscle_filter: bool,
     frame_id: &str,
     variance: f64,
-    accel: Option<Vector3>,
+    accel: Option<SpecificForce>,
 ) -> Imu {
     let body = if muscle_filter {
         e.body_filtered
@@ -325,9 +334,9 @@ fn imu_of(
     };
     m.mark_orientation_unknown();
     match accel {
-        Some(a) => {
+        Some((a, c)) => {
             m.linear_acceleration = a;
-            m.linear_acceleration_covariance = [0.0; 9]; // unknown
+            m.linear_acceleration_covariance = c;
         }
         None => m.linear_acceleration_covariance = Imu::COVARIANCE_NOT_PROVIDED,
     }
@@ -375,6 +384,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut left = Box::pin(sub_left.async_stream());
     let mut reject_log = RateLimited::new(Duration::from_secs(2));
     let mut note_log = RateLimited::new(Duration::from_secs(2));
+    let mut deflection_log = RateLimited::new(Duration::from_secs(5));
     let mut notes = Vec::new();
     let mut published = 0u64;
 
@@ -433,16 +443,30 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                 }
             })
             .and_then(|()| {
-                if !m.has_linear_acceleration || m.linear_acceleration.is_finite() {
+                if m.linear_acceleration.is_finite()
+                    && m.linear_acceleration_covariance
+                        .iter()
+                        .all(|c| c.is_finite())
+                {
                     Ok(())
                 } else {
-                    Err("linear_acceleration is not finite".into())
+                    Err("linear_acceleration or its covariance is not finite".into())
                 }
             })
         {
             if let Some(n) = reject_log.allow() {
                 ros.log.warn(format!(
                     "afferents rejected: {e} ({n} more suppressed); keeping the last good state"
+                ));
+            }
+            continue;
+        }
+        if params.decoder != DecoderKind::Campaniform && !m.has_deflection() {
+            if let Some(n) = deflection_log.allow() {
+                ros.log.error(format!(
+                    "decoder '{}' decodes the deflection θ, but the afferents carry none: \
+                     start haltere_sensing with include_deflection:=true ({n} more suppressed)",
+                    params.decoder.name()
                 ));
             }
             continue;
