@@ -13,7 +13,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use futures::StreamExt;
 use haltere_msgs::{Imu, RosType, Time};
-use ros2_client::{Context, ContextOptions, Name, NodeName, NodeOptions};
+use ros2_client::{Name, NodeName, NodeOptions};
 
 fn now_ns() -> i64 {
     SystemTime::now()
@@ -36,8 +36,9 @@ fn stats(name: &str, mut lat: Vec<i64>, sent: usize) -> (f64, f64) {
 }
 
 async fn rust_to_rust(domain: u16, n: usize) -> Vec<i64> {
-    let ctx_p = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
-    let ctx_s = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
+    // As the nodes make theirs: ROS_AUTOMATIC_DISCOVERY_RANGE applies.
+    let ctx_p = haltere_ros::dds_context(domain).unwrap();
+    let ctx_s = haltere_ros::dds_context(domain).unwrap();
     let mut np = ctx_p
         .new_node(NodeName::new("/", "lat_pub").unwrap(), NodeOptions::new())
         .unwrap();
