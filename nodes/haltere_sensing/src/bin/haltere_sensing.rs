@@ -21,8 +21,8 @@
 //! that Imu marked it not provided), so that `rate_decoding` needs no
 //! subscription to the 1 kHz input, and, with `include_deflection`, θ and
 //! dθ/dt at the end of every step (own haltere frame, for the `midstroke`
-//! and `demod` decoders of `rate_decoding`). Everything but the message plumbing is in the
-//! library. Stamps that go backwards, non-finite rates and undecodable
+//! and `demod` decoders of `rate_decoding`). Everything but the message
+//! plumbing is in the library. Stamps that go backwards, non-finite rates and undecodable
 //! messages are rejected with a (rate-limited) log line; the node keeps its
 //! state. A change of any parameter restarts the halteres at rest.
 

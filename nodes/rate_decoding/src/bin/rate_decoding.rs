@@ -17,8 +17,9 @@
 //! force the afferents carry, i.e. that of the latest input Imu the sensing
 //! node had accepted when it published the stroke cycle, with that Imu's
 //! `linear_acceleration_covariance`; when the input had none or the
-//! parameter is false, it is marked not provided (`linear_acceleration_covariance[0] = -1`). The node
-//! does not subscribe to the 1 kHz input Imu itself.
+//! parameter is false, it is marked not provided
+//! (`linear_acceleration_covariance[0] = -1`). The node does not subscribe
+//! to the 1 kHz input Imu itself.
 //!
 //! The decoder streams integration steps; each afferent message pair (right,
 //! left) of one stroke cycle is turned back into steps with
