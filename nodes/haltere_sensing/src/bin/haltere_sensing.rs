@@ -15,16 +15,19 @@
 //! the dissertation's FRD frame (`haltere_frames::flu_to_frd`) and fed to
 //! `haltere_sensing::streaming::RateStream`, which interpolates between
 //! samples and integrates both halteres; each step's deflections go through
-//! the campaniform fields. Each afferents message also carries the specific
-//! force of the latest accepted input Imu
-//! (`linear_acceleration`, FLU m/s², and its covariance, `[0] = −1` when
-//! that Imu marked it not provided), so that `rate_decoding` needs no
-//! subscription to the 1 kHz input, and, with `include_deflection`, θ and
-//! dθ/dt at the end of every step (own haltere frame, for the `midstroke`
-//! and `demod` decoders of `rate_decoding`). Everything but the message
-//! plumbing is in the library. Stamps that go backwards, non-finite rates and undecodable
-//! messages are rejected with a (rate-limited) log line; the node keeps its
-//! state. A change of any parameter restarts the halteres at rest.
+//! the campaniform fields.
+//!
+//! Each afferents message also carries the specific force of the latest
+//! accepted input Imu (`linear_acceleration`, FLU m/s², and its covariance,
+//! `[0] = −1` when that Imu marked it not provided), so `rate_decoding`
+//! needs no subscription to the 1 kHz input. With `include_deflection` it
+//! also carries θ and dθ/dt at the end of every step (own haltere frame),
+//! for the `midstroke` and `demod` decoders of `rate_decoding`.
+//!
+//! Everything but the message plumbing is in the library. Stamps that go
+//! backwards, non-finite rates and undecodable messages are rejected with a
+//! (rate-limited) log line; the node keeps its state. A change of any
+//! parameter restarts the halteres at rest.
 
 use std::time::Duration;
 
