@@ -21,6 +21,16 @@ fn tmp(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// The parameter names the rclpy peer listed for `node`.
+fn param_names<'a>(v: &'a Value, node: &str) -> Vec<&'a str> {
+    v[node]["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect()
+}
+
 fn assert_clean_exit(graph: &mut Graph) {
     for (name, code) in graph.stop() {
         assert_eq!(code, Some(0), "{name} did not exit cleanly on SIGINT");
@@ -269,12 +279,7 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
     assert_clean_exit(&mut graph);
     assert!(status.success(), "the rclpy parameter client failed");
     let v = read_json(&out);
-    let names: Vec<&str> = v["haltere_sensing"]["names"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|n| n.as_str().unwrap())
-        .collect();
+    let names = param_names(&v, "haltere_sensing");
     for want in [
         "haltere.beat_freq_hz",
         "haltere.dt",
@@ -285,12 +290,7 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
     ] {
         assert!(names.contains(&want), "{want} not in {names:?}");
     }
-    let names: Vec<&str> = v["rate_decoding"]["names"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|n| n.as_str().unwrap())
-        .collect();
+    let names = param_names(&v, "rate_decoding");
     for want in [
         "decoder",
         "frame_id",

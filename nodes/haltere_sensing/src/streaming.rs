@@ -322,9 +322,12 @@ pub struct CycleBatch {
     pub spikes: [Vec<u16>; 2],
     /// Stroke phase ωh·t mod 2π at the start of each step, rad.
     pub phase: Vec<f64>,
-    /// θ at the end of each step, rad, own frames, `[right, left]`.
+    /// θ at the end of each step, rad, own frames, `[right, left]`; empty
+    /// unless the batcher keeps the deflection
+    /// ([`CycleBatcher::with_deflection`]).
     pub theta: [Vec<f64>; 2],
-    /// dθ/dt at the end of each step, rad/s, own frames, `[right, left]`.
+    /// dθ/dt at the end of each step, rad/s, own frames, `[right, left]`;
+    /// empty with `theta`.
     pub theta_dot: [Vec<f64>; 2],
 }
 
@@ -333,6 +336,7 @@ pub struct CycleBatch {
 pub struct CycleBatcher {
     omega_h: f64,
     period: f64,
+    deflection: bool,
     open: Option<CycleBatch>,
 }
 
@@ -341,8 +345,15 @@ impl CycleBatcher {
         Self {
             omega_h: params.omega_h(),
             period: params.period(),
+            deflection: false,
             open: None,
         }
+    }
+
+    /// Also keep θ and dθ/dt of every step in the batches (off by default).
+    pub fn with_deflection(mut self, keep: bool) -> Self {
+        self.deflection = keep;
+        self
     }
 
     /// Cycle index of a step starting at haltere time `t` (1e-9 of a step of
@@ -371,8 +382,10 @@ impl CycleBatcher {
         });
         for (i, s) in spikes.into_iter().enumerate() {
             b.spikes[i].push(s.min(u32::from(u16::MAX)) as u16);
-            b.theta[i].push(step.end[i].theta);
-            b.theta_dot[i].push(step.end[i].theta_dot);
+            if self.deflection {
+                b.theta[i].push(step.end[i].theta);
+                b.theta_dot[i].push(step.end[i].theta_dot);
+            }
         }
         let phase = (self.omega_h * (step.t_start - cycle as f64 * self.period)).rem_euclid(TAU);
         b.phase.push(phase);
@@ -554,15 +567,19 @@ mod tests {
     fn batches_hold_one_stroke_cycle_with_phases() {
         let p = params();
         let mut s = RateStream::new(p, StreamParams::default()).unwrap();
-        let mut b = CycleBatcher::new(&p);
-        let mut batches = Vec::new();
+        let mut b = CycleBatcher::new(&p).with_deflection(true);
+        let mut spikes_only = CycleBatcher::new(&p);
+        let (mut batches, mut batches_spikes_only) = (Vec::new(), Vec::new());
         for i in 0..=12 {
             s.push(
                 RateSample {
                     t_ns: i * 1_000_000,
                     w: BodyFrd::zeros(),
                 },
-                |o| batches.extend(b.push(o, [1, 2])),
+                |o| {
+                    batches.extend(b.push(o, [1, 2]));
+                    batches_spikes_only.extend(spikes_only.push(o, [1, 2]));
+                },
             )
             .unwrap();
         }
@@ -577,5 +594,12 @@ mod tests {
         assert!((batches[1].phase[50] - std::f64::consts::PI).abs() < 1e-9);
         assert_eq!(batches[1].theta[0].len(), 100);
         assert_eq!(batches[1].theta_dot[1].len(), 100);
+        // By default the deflection is not kept; the rest is the same.
+        let d = &batches_spikes_only[1];
+        assert!(d.theta.iter().chain(&d.theta_dot).all(Vec::is_empty));
+        assert_eq!(
+            (&d.spikes, &d.phase),
+            (&batches[1].spikes, &batches[1].phase)
+        );
     }
 }

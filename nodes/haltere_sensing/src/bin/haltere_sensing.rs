@@ -123,7 +123,7 @@ impl Sensing {
         Ok(Self {
             stream: RateStream::new(p.haltere, p.stream).map_err(|e| e.to_string())?,
             fields: CampaniformPair::new(&p.campaniform).map_err(|e| e.to_string())?,
-            batcher: CycleBatcher::new(&p.haltere),
+            batcher: CycleBatcher::new(&p.haltere).with_deflection(p.include_deflection),
             num_sensilla: p.campaniform.count as u32,
         })
     }
@@ -136,42 +136,49 @@ impl Sensing {
     }
 }
 
-/// The afferents of one side of `batch`; `accel`: the specific force of the
-/// latest input Imu (m/s², FLU) with its covariance, if it had one; θ and θ'
-/// only when `deflection`.
+/// The afferents `[right, left]` of `batch`; `accel`: the specific force of
+/// the latest input Imu (m/s², FLU) with its covariance, if it had one. θ and
+/// θ' are those the batch kept (none unless `include_deflection`).
 fn afferents(
-    batch: &CycleBatch,
-    side: Side,
+    batch: CycleBatch,
     num_sensilla: u32,
     accel: Option<(Vector3, [f64; 9])>,
-    deflection: bool,
-) -> HaltereAfferents {
-    let i = haltere_sensing::integrator::side_index(side);
-    let mut m = HaltereAfferents {
-        header: Header::new(
-            Time::from_nanos(batch.t0_ns).unwrap_or_default(),
-            haltere_frame_id(side),
-        ),
-        side: side.name().to_owned(),
-        stroke_cycle: batch.cycle.min(u64::from(u32::MAX)) as u32,
-        dt: batch.dt,
-        num_sensilla,
-        spike_counts: batch.spikes[i].clone(),
-        stroke_phase: batch.phase.clone(),
-        theta: if deflection {
-            batch.theta[i].clone()
-        } else {
-            Vec::new()
-        },
-        theta_dot: if deflection {
-            batch.theta_dot[i].clone()
-        } else {
-            Vec::new()
-        },
-        ..Default::default()
+) -> [HaltereAfferents; 2] {
+    let CycleBatch {
+        cycle,
+        t0_ns,
+        dt,
+        spikes,
+        phase,
+        theta,
+        theta_dot,
+        ..
+    } = batch;
+    // The batch's per-side vectors are `[right, left]`.
+    let ([sr, sl], [tr, tl], [dr, dl]) = (spikes, theta, theta_dot);
+    let message = |side: Side, spike_counts, theta, theta_dot| {
+        let mut m = HaltereAfferents {
+            header: Header::new(
+                Time::from_nanos(t0_ns).unwrap_or_default(),
+                haltere_frame_id(side),
+            ),
+            side: side.name().to_owned(),
+            stroke_cycle: cycle.min(u64::from(u32::MAX)) as u32,
+            dt,
+            num_sensilla,
+            spike_counts,
+            stroke_phase: phase.clone(),
+            theta,
+            theta_dot,
+            ..Default::default()
+        };
+        m.set_linear_acceleration(accel);
+        m
     };
-    m.set_linear_acceleration(accel);
-    m
+    [
+        message(Side::Right, sr, tr, dr),
+        message(Side::Left, sl, tl, dl),
+    ]
 }
 
 /// The state of one haltere at the end of `step`, with the body rate `w`
@@ -332,9 +339,9 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                 }
                 for b in batches.drain(..) {
                     cycles += 1;
-                    let (n, d) = (sensing.num_sensilla, params.include_deflection);
-                    publish(&pub_right, afferents(&b, Side::Right, n, accel, d), &mut publish_log, &ros.log, "afferents").await;
-                    publish(&pub_left, afferents(&b, Side::Left, n, accel, d), &mut publish_log, &ros.log, "afferents").await;
+                    let [right, left] = afferents(b, sensing.num_sensilla, accel);
+                    publish(&pub_right, right, &mut publish_log, &ros.log, "afferents").await;
+                    publish(&pub_left, left, &mut publish_log, &ros.log, "afferents").await;
                 }
             }
         }
