@@ -11,6 +11,12 @@
 //!   Fast DDS peer then sends each sample to each advertised locator and the
 //!   node receives and discards the copies, which about doubles its CPU use
 //!   (measured in `docs/ros_benchmarks.md`).
+//! * Our participants neither join nor advertise the RTPS user-traffic
+//!   multicast group (`user_traffic_multicast(false)`, an option our vendored
+//!   rustdds adds: `vendor/rustdds/HALTERE.md`). Fast DDS writers send every
+//!   sample to that group when a reader advertises it, so every RustDDS
+//!   participant on the host received, and dropped, every Fast DDS sample on
+//!   the domain. Discovery multicast is unchanged.
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::Context;
@@ -78,15 +84,24 @@ pub fn discovery_range_from_env() -> Result<DiscoveryRange, DomainIdError> {
     )
 }
 
+/// The RustDDS participant every haltere process uses on `domain_id`:
+/// loopback only under `LOCALHOST`, and no user-traffic multicast (unicast
+/// delivery only; SPDP discovery multicast as usual).
+pub fn participant_builder(domain_id: u16, range: DiscoveryRange) -> DomainParticipantBuilder {
+    let builder = DomainParticipantBuilder::new(domain_id).user_traffic_multicast(false);
+    match range {
+        DiscoveryRange::Localhost => {
+            builder.with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])])
+        }
+        DiscoveryRange::Subnet => builder,
+    }
+}
+
 /// A ros2-client context on `domain_id` with the discovery range of the
 /// environment; the error says what failed.
 pub fn dds_context(domain_id: u16) -> Result<Context, String> {
     let range = discovery_range_from_env().map_err(|e| e.to_string())?;
-    let mut builder = DomainParticipantBuilder::new(domain_id);
-    if range == DiscoveryRange::Localhost {
-        builder = builder.with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])]);
-    }
-    let participant = builder
+    let participant = participant_builder(domain_id, range)
         .build()
         .map_err(|e| format!("create the DDS participant on domain {domain_id}: {e:?}"))?;
     Context::from_domain_participant(participant)
