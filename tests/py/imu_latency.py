@@ -2,8 +2,9 @@
 nodes/ros_support/benches/imu_latency.rs).
 
   sub N OUT.json   subscribe /bench/imu (default QoS, depth 10), record
-                   receive time - header.stamp (wall clock, ns) for N
-                   messages or until 10 s without one; write them.
+                   header.stamp and receive time - header.stamp (wall
+                   clock, ns) for N messages or until 10 s without one;
+                   write them ("sent_ns", "latency_ns").
   pub N RATE_HZ    wait for a subscriber, then publish N Imu at RATE_HZ with
                    header.stamp = wall clock at publish.
 """
@@ -23,10 +24,13 @@ def main(argv):
     n = int(argv[2])
     if argv[1] == "sub":
         lat = []
+        sent = []
 
         def cb(m):
             now = time.time_ns()
-            lat.append(now - (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec))
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            sent.append(stamp)
+            lat.append(now - stamp)
 
         node.create_subscription(Imu, "/bench/imu", cb, 10)
         last = time.monotonic()
@@ -38,7 +42,7 @@ def main(argv):
                 seen = len(lat)
                 last = time.monotonic()
         with open(argv[3], "w") as f:
-            json.dump({"latency_ns": lat}, f)
+            json.dump({"sent_ns": sent, "latency_ns": lat}, f)
     else:
         rate = float(argv[3])
         pub = node.create_publisher(Imu, "/bench/imu", 10)
