@@ -163,7 +163,13 @@ pub async fn record(
 
     let (tx, mut rx) = mpsc::unbounded_channel();
     for (name, ty) in &opts.topics {
-        let id = writer.add_topic(name, *ty, vec![Qos::reliable_volatile(10)])?;
+        let id = writer.add_topic(
+            name,
+            *ty,
+            vec![Qos::reliable_volatile(
+                haltere_ros::qos::SENSOR_PUBLISHER_DEPTH as u32,
+            )],
+        )?;
         subscribe(&mut node, name, *ty, id, tx.clone())?;
     }
     drop(tx);

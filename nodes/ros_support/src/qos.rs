@@ -11,7 +11,7 @@
 //!
 //! | preset | reliability | durability | history | matches |
 //! |---|---|---|---|---|
-//! | [`sensor_publisher`] | reliable (full window: wait 20 ms) | volatile | keep-last 10 | rclpy default *and* sensor-data subscribers |
+//! | [`sensor_publisher`] | reliable (full window: wait 20 ms) | volatile | keep-last 100 | rclpy default *and* sensor-data subscribers |
 //! | [`sensor_subscription`] | best-effort | volatile | keep-last 100 | rclpy default *and* sensor-data publishers |
 //! | [`command_publisher`] | reliable (wait 100 ms) | volatile | keep-last 10 | rclpy default subscribers |
 //! | [`command_subscription`] | reliable | volatile | keep-last 10 | rclpy default publishers (not best-effort ones) |
@@ -22,7 +22,11 @@
 //! "SensorDataQoS-compatible" on the input side and still reach an rclpy
 //! subscriber that left its QoS at the default. The deep reader history
 //! (100) keeps bursts (bag playback, a GC pause in a Python publisher) from
-//! overwriting samples before the node reads them.
+//! overwriting samples before the node reads them. The deep writer history
+//! (100) does the same on the sending side: a sample waits there until the
+//! RustDDS event-loop thread sends it, and a host that pauses that thread's
+//! CPU for tens of ms made keep-last 10 overwrite 1.5–6.1 % of a 1 kHz stream
+//! in the latency bench (keep-last 100: none; `docs/ros_benchmarks.md`).
 
 use std::time::Duration;
 
@@ -32,15 +36,21 @@ use ros2_client::QosProfile;
 /// Depth of the reader history on sensor streams.
 pub const SENSOR_SUBSCRIPTION_DEPTH: usize = 100;
 
-/// Reliable, volatile, keep-last 10; a full send window waits 20 ms, then the
-/// sample is dropped (a sensor stream must not stall its producer).
+/// Depth of the writer history on sensor streams: 100 ms at 1 kHz, 0.5 s at
+/// the 200 Hz of the afferents and `/haltere/imu`.
+pub const SENSOR_PUBLISHER_DEPTH: usize = 100;
+
+/// Reliable, volatile, keep-last 100; a full send window waits 20 ms, then
+/// the sample is dropped (a sensor stream must not stall its producer).
 pub fn sensor_publisher() -> QosProfile {
     QosProfile::publisher_default()
         .reliability(Reliability::Reliable {
             when_full: WhenFull::Wait(Duration::from_millis(20)),
         })
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 10 })
+        .history(History::KeepLast {
+            depth: SENSOR_PUBLISHER_DEPTH,
+        })
 }
 
 /// Best-effort, volatile, keep-last 100.
