@@ -5,9 +5,9 @@
 //!
 //! While each path runs, one probe thread per CPU (pinned to it) sleeps 1 ms
 //! at a time and records every sleep that overran by more than 1 ms: a host
-//! stall of that CPU, which no DDS stack can hide. The p99 is printed over all samples (what the target is
-//! judged on) and, to show where the tail comes from, over the samples that
-//! were not in flight during such a stall.
+//! stall of that CPU, which no DDS stack can hide. The p99 is printed over
+//! all samples (what the target is judged on) and, to show where the tail
+//! comes from, over the samples that were not in flight during such a stall.
 //!
 //! `cargo bench -p haltere_ros --bench imu_latency` (needs the venv:
 //! `scripts/setup_python.sh`). Environment: `IMU_LATENCY_N` (default 3000),

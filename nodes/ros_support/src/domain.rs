@@ -8,9 +8,9 @@
 //!   participant with only `127.0.0.1` as its interface, so it advertises,
 //!   and is sent to, the loopback locator alone. Under the default (`SUBNET`)
 //!   it advertises every interface: on a machine with loopback and one NIC a
-//!   Fast DDS peer then sends each sample to each advertised locator and the
-//!   node receives and discards the copies, which about doubles its CPU use
-//!   (measured in `docs/ros_benchmarks.md`).
+//!   Fast DDS peer then sends each sample to both locators and the node
+//!   drops the copy, which costs wake-ups but little CPU (measured in
+//!   `docs/ros_benchmarks.md`).
 //! * Our participants neither join nor advertise the RTPS user-traffic
 //!   multicast group (`user_traffic_multicast(false)`, an option our vendored
 //!   rustdds adds: `vendor/rustdds/HALTERE.md`). Fast DDS writers send every
