@@ -9,7 +9,7 @@ scripts/setup_python.sh
 # example as separate processes, building them on demand with exactly these
 # commands (a no-op when up to date). Building them here first keeps minutes
 # of compilation out of the tests' discovery and matching windows.
-cargo build --quiet --profile test -p haltere_sensing -p rate_decoding --bins
+cargo build --quiet --profile test -p haltere_sensing_node -p rate_decoding_node --bins
 cargo build --quiet --profile test -p haltere_cli --bin haltere
 cargo build --quiet --profile test -p haltere_msgs --example imu_talker
 cargo test --workspace --no-fail-fast "$@"

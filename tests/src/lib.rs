@@ -69,9 +69,9 @@ pub fn node_bin_dir() -> PathBuf {
                 "build",
                 "--quiet",
                 "-p",
-                "haltere_sensing",
+                "haltere_sensing_node",
                 "-p",
-                "rate_decoding",
+                "rate_decoding_node",
                 "--bins",
             ])
             .args(["--profile", "test", "--target-dir"])

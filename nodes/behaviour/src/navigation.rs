@@ -19,6 +19,7 @@
 //! but none of the gains; the defaults of [`BehaviourParams`] are this
 //! project's choices, documented field by field.
 
+use haltere_frames::FieldError;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -91,18 +92,10 @@ impl Default for BehaviourParams {
     }
 }
 
-/// A behaviour parameter that failed validation; `field` is its name.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("behaviour.{field}: {reason}")]
-pub struct BehaviourParamError {
-    pub field: &'static str,
-    pub reason: String,
-}
-
 impl BehaviourParams {
     /// Every value finite; ranges and gains `> 0` (the `G1…G3` weights `≥ 0`),
     /// `takeoff_activation` in (0, 1), at least one nearest obstacle.
-    pub fn validate(&self) -> Result<(), BehaviourParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         let positive = [
             ("olfactory_range_m", self.olfactory_range_m),
             ("g_lr_per_m", self.g_lr_per_m),
@@ -115,37 +108,28 @@ impl BehaviourParams {
         ];
         for (field, v) in positive {
             if !v.is_finite() {
-                return Err(BehaviourParamError {
-                    field,
-                    reason: format!("{v} is not finite"),
-                });
+                return Err(FieldError::new(field, format!("{v} is not finite")));
             }
             if v <= 0.0 {
-                return Err(BehaviourParamError {
-                    field,
-                    reason: format!("must be > 0, got {v}"),
-                });
+                return Err(FieldError::new(field, format!("must be > 0, got {v}")));
             }
         }
         for (field, v) in [("g1", self.g1), ("g2", self.g2), ("g3", self.g3)] {
             if !v.is_finite() || v < 0.0 {
-                return Err(BehaviourParamError {
+                return Err(FieldError::new(
                     field,
-                    reason: format!("must be finite and >= 0, got {v}"),
-                });
+                    format!("must be finite and >= 0, got {v}"),
+                ));
             }
         }
         if !(self.takeoff_activation > 0.0 && self.takeoff_activation < 1.0) {
-            return Err(BehaviourParamError {
-                field: "takeoff_activation",
-                reason: format!("must be in (0, 1), got {}", self.takeoff_activation),
-            });
+            return Err(FieldError::new(
+                "takeoff_activation",
+                format!("must be in (0, 1), got {}", self.takeoff_activation),
+            ));
         }
         if self.nearest_obstacles == 0 {
-            return Err(BehaviourParamError {
-                field: "nearest_obstacles",
-                reason: "must be at least 1".into(),
-            });
+            return Err(FieldError::new("nearest_obstacles", "must be at least 1"));
         }
         Ok(())
     }
@@ -294,7 +278,7 @@ pub struct Brain {
 
 impl Brain {
     /// A brain on the ground, not yet activated. Validates the parameters.
-    pub fn new(params: BehaviourParams) -> Result<Self, BehaviourParamError> {
+    pub fn new(params: BehaviourParams) -> Result<Self, FieldError> {
         params.validate()?;
         Ok(Self {
             params,

@@ -50,7 +50,7 @@
 //! until another obstruction causes a response").
 
 use fly_plant::{DerivedParams, PerAxis, Species, Wrench, STANDARD_GRAVITY};
-use haltere_frames::BodyFrd;
+use haltere_frames::{BodyFrd, FieldError};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -116,14 +116,6 @@ pub struct ControlParams {
     pub saccade: SaccadeParams,
 }
 
-/// A control parameter that failed validation; `field` is its path.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("control.{field}: {reason}")]
-pub struct ControlParamError {
-    pub field: String,
-    pub reason: String,
-}
-
 impl ControlParams {
     /// Gains of Table 5-2 for `species`, standard gravity, default saccades.
     pub fn from_derived(species: &Species, d: &DerivedParams) -> Self {
@@ -139,12 +131,9 @@ impl ControlParams {
     }
 
     /// Every value finite; gains `≥ 0`, limits and weight `> 0`, angles in range.
-    pub fn validate(&self) -> Result<(), ControlParamError> {
-        let err = |field: &str, reason: String| ControlParamError {
-            field: field.to_owned(),
-            reason,
-        };
-        let axes = |name: &str, v: &PerAxis, strict: bool| -> Result<(), ControlParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let err = |field: &str, reason: String| FieldError::new(field, reason);
+        let axes = |name: &str, v: &PerAxis, strict: bool| -> Result<(), FieldError> {
             for (axis, x) in [("roll", v.roll), ("pitch", v.pitch), ("yaw", v.yaw)] {
                 let field = format!("{name}.{axis}");
                 if !x.is_finite() {
@@ -248,7 +237,7 @@ pub struct AttitudeController {
 impl AttitudeController {
     /// Validates the parameters; `initial_heading_rad` is the azimuth held
     /// until a direction with a horizontal part arrives.
-    pub fn new(params: ControlParams, initial_heading_rad: f64) -> Result<Self, ControlParamError> {
+    pub fn new(params: ControlParams, initial_heading_rad: f64) -> Result<Self, FieldError> {
         params.validate()?;
         Ok(Self {
             params,

@@ -9,8 +9,7 @@
 //! implements this trait in the `flight_sim` crate.
 
 use haltere_frames::haltere::HalterePairFrames;
-use haltere_frames::BodyFrd;
-use haltere_sensing::BodyRates;
+use haltere_frames::{BodyFrd, BodyRates};
 use serde::{Deserialize, Serialize};
 
 /// A body-rate estimate with what each haltere measured.

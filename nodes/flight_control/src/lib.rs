@@ -24,7 +24,6 @@ pub mod stability;
 
 pub use allocation::{AllocationMode, WingCommand, WingGeometry};
 pub use attitude::{
-    AttitudeController, ControlOutput, ControlParamError, ControlParams, RollSource, SaccadeParams,
-    TurnMode,
+    AttitudeController, ControlOutput, ControlParams, RollSource, SaccadeParams, TurnMode,
 };
 pub use feedback::{NoFeedback, RateEstimate, RateFeedback, TruthFeedback};

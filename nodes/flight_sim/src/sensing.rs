@@ -13,8 +13,9 @@
 //! wrench (`fly_plant::MuscleResponse`), not a second time here.
 
 use flight_control::{RateEstimate, RateFeedback};
+use haltere_frames::FieldError;
 use haltere_sensing::campaniform::CampaniformParams;
-use haltere_sensing::{BodyRates, HaltereParams, ParamError};
+use haltere_sensing::{BodyRates, HaltereParams};
 use rate_decoding::sim::Chain;
 use rate_decoding::{build_decoder, Calibration};
 
@@ -67,7 +68,7 @@ impl HaltereFeedback {
         params: &HaltereParams,
         field: &CampaniformParams,
         calibration: &Calibration,
-    ) -> Result<Self, ParamError> {
+    ) -> Result<Self, FieldError> {
         let decoder = build_decoder(params, calibration, None)?;
         Ok(Self {
             name: match calibration {

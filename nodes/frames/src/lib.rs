@@ -29,6 +29,10 @@
 //! SI throughout: s, m, kg, rad, rad/s, N, N·m. Frequencies given in Hz in
 //! parameter files are converted to angular frequency `ω = 2π f` once, when the
 //! parameters are read (ERRATA item 3).
+//!
+//! # Shared types
+//! [`BodyRates`] (W and dW/dt, FRD) is the input of every haltere model;
+//! [`FieldError`] is the one validation error of every parameter struct.
 
 pub mod haltere;
 
@@ -39,6 +43,61 @@ use serde::{Deserialize, Serialize};
 pub type BodyFrd = Vector3<f64>;
 /// A 3-vector with components in the ROS REP-103 FLU body frame.
 pub type BodyFlu = Vector3<f64>;
+
+/// Body rate W (FRD, rad/s) and dW/dt (rad/s²) at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodyRates {
+    pub w: BodyFrd,
+    pub w_dot: BodyFrd,
+}
+
+impl BodyRates {
+    /// A constant rate: `w` with dW/dt = 0.
+    pub fn constant(w: BodyFrd) -> Self {
+        Self {
+            w,
+            w_dot: BodyFrd::zeros(),
+        }
+    }
+}
+
+/// A value that failed validation: the field's (dotted) name and why.
+///
+/// The one `{field, reason}` error of the workspace. A library names the
+/// field as its own struct calls it (`natural_freq_hz`); whoever nests that
+/// struct prefixes the name with [`FieldError::within`]
+/// (`haltere.natural_freq_hz`), so the full path is built where it is known.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct FieldError {
+    /// The field's name, dotted for nested structs (`haltere.dt`).
+    pub field: String,
+    /// Why the value was refused, e.g. `must be finite and > 0, got -1`.
+    pub reason: String,
+}
+
+impl FieldError {
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The same error one level down: field `x` becomes `prefix.x`.
+    pub fn within(self, prefix: &str) -> Self {
+        Self {
+            field: format!("{prefix}.{}", self.field),
+            reason: self.reason,
+        }
+    }
+
+    /// [`FieldError::within`] as a function, for `map_err`:
+    /// `haltere.validate().map_err(FieldError::nested("haltere"))`.
+    pub fn nested(prefix: &str) -> impl Fn(FieldError) -> FieldError + '_ {
+        move |e| e.within(prefix)
+    }
+}
 
 /// Hz → rad/s: `ω = 2π f`.
 #[inline]
@@ -76,6 +135,19 @@ fn frd_flu_matrix() -> Matrix3<f64> {
 }
 fn ned_enu_matrix() -> Matrix3<f64> {
     Matrix3::new(0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0)
+}
+
+/// Heading (yaw) NED → ENU: an azimuth ψ clockwise from north becomes the
+/// ENU yaw π/2 − ψ, counter-clockwise from east (not wrapped).
+#[inline]
+pub fn yaw_ned_to_enu(psi: f64) -> f64 {
+    std::f64::consts::FRAC_PI_2 - psi
+}
+
+/// ENU yaw → NED heading, `ψ = π/2 − yaw` (not wrapped).
+#[inline]
+pub fn yaw_enu_to_ned(yaw: f64) -> f64 {
+    std::f64::consts::FRAC_PI_2 - yaw
 }
 
 /// Attitude body(FRD)→world(NED) into body(FLU)→world(ENU):
@@ -137,6 +209,20 @@ impl std::str::FromStr for Side {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn field_error_nests_names() {
+        let e = FieldError::new("dt", "must be > 0");
+        assert_eq!(e.to_string(), "dt: must be > 0");
+        let e = e.within("haltere").within("sensing");
+        assert_eq!(e.field, "sensing.haltere.dt");
+        assert_eq!(e.to_string(), "sensing.haltere.dt: must be > 0");
+        let r: Result<(), FieldError> = Err(FieldError::new("count", "must be ≥ 1"));
+        assert_eq!(
+            r.map_err(FieldError::nested("campaniform")).unwrap_err().field,
+            "campaniform.count"
+        );
+    }
 
     #[test]
     fn frd_flu_round_trip() {

@@ -3,8 +3,9 @@
 
 use crate::output::CliError;
 use clap::{Args, ValueEnum};
+use haltere_frames::FieldError;
 use haltere_sensing::midstroke::AveragingWindow;
-use haltere_sensing::{HaltereParams, Model, ParamError, StrokeForm};
+use haltere_sensing::{HaltereParams, Model, StrokeForm};
 use nalgebra::Vector3;
 
 /// Haltere model parameters (defaults: §3.3.5 and §4.2).
@@ -115,10 +116,10 @@ fn option_name(field: &str) -> String {
 }
 
 /// A parameter error as a usage error naming the option.
-pub fn usage(e: ParamError) -> CliError {
+pub fn usage(e: FieldError) -> CliError {
     CliError::Usage(format!(
         "invalid value for {}: {}",
-        option_name(e.field),
+        option_name(&e.field),
         e.reason
     ))
 }

@@ -52,9 +52,8 @@
 //! time a sensillum re-arms (trial-to-trial variability, a temporal noise).
 //! Thresholds are clamped at 0 so that no sensillum responds to compression.
 
-use crate::params::ParamError;
 use haltere_frames::haltere::mirrored_deflection;
-use haltere_frames::Side;
+use haltere_frames::{FieldError, Side};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
@@ -155,15 +154,15 @@ impl CampaniformParams {
     }
 
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if self.count == 0 {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "count",
                 "the campaniform field needs at least one sensillum, got 0",
             ));
         }
         if !self.threshold_min.is_finite() || self.threshold_min < 0.0 {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "threshold_min",
                 format!(
                     "must be finite and ≥ 0 rad (sensilla respond to tension only), got {}",
@@ -172,13 +171,13 @@ impl CampaniformParams {
             ));
         }
         if !self.threshold_max.is_finite() {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "threshold_max",
                 format!("must be finite, got {}", self.threshold_max),
             ));
         }
         if self.threshold_max <= self.threshold_min {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "threshold_max",
                 format!(
                     "the threshold range is inverted or empty: threshold_max ({}) must exceed threshold_min ({})",
@@ -194,7 +193,7 @@ impl CampaniformParams {
                 }
             };
             if !v.is_finite() || v < 0.0 {
-                return Err(ParamError::new(
+                return Err(FieldError::new(
                     field,
                     format!("must be finite and ≥ 0 rad, got {v}"),
                 ));
@@ -204,7 +203,7 @@ impl CampaniformParams {
     }
 
     /// Returns `self` if valid.
-    pub fn validated(self) -> Result<Self, ParamError> {
+    pub fn validated(self) -> Result<Self, FieldError> {
         self.validate().map(|()| self)
     }
 }
@@ -280,7 +279,7 @@ pub struct CampaniformField {
 
 impl CampaniformField {
     /// A field for `side`, at rest (zero strain).
-    pub fn new(params: &CampaniformParams, side: Side) -> Result<Self, ParamError> {
+    pub fn new(params: &CampaniformParams, side: Side) -> Result<Self, FieldError> {
         params.validate()?;
         let grid = params.grid();
         let (thresholds, encoder) = match &params.stochastic {
@@ -417,7 +416,7 @@ pub struct CampaniformPair {
 }
 
 impl CampaniformPair {
-    pub fn new(params: &CampaniformParams) -> Result<Self, ParamError> {
+    pub fn new(params: &CampaniformParams) -> Result<Self, FieldError> {
         Ok(Self {
             fields: [
                 CampaniformField::new(params, Side::Right)?,

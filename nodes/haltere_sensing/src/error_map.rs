@@ -7,8 +7,8 @@
 //! bilaterally with (3-9)–(3-11), and record the error Ŵ − W.
 
 use crate::midstroke::{pair_features, AveragingWindow, MidstrokeCalibration};
-use crate::params::{HaltereParams, ParamError};
-use haltere_frames::BodyFrd;
+use crate::params::HaltereParams;
+use haltere_frames::{BodyFrd, FieldError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -38,23 +38,23 @@ impl Default for ErrorMapSpec {
 }
 
 impl ErrorMapSpec {
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.params.validate()?;
         self.window.validate()?;
         if !self.roll.is_finite() {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "roll",
                 format!("must be finite, got {}", self.roll),
             ));
         }
         if !(self.max_rate.is_finite() && self.max_rate > 0.0) {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "max_rate",
                 format!("must be finite and > 0, got {}", self.max_rate),
             ));
         }
         if self.points < 2 {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "points",
                 format!("must be at least 2, got {}", self.points),
             ));
@@ -93,7 +93,7 @@ pub struct ErrorMap {
 }
 
 /// Compute the map in parallel; `progress` is called once per finished case.
-pub fn compute(spec: &ErrorMapSpec, progress: impl Fn() + Sync) -> Result<ErrorMap, ParamError> {
+pub fn compute(spec: &ErrorMapSpec, progress: impl Fn() + Sync) -> Result<ErrorMap, FieldError> {
     spec.validate()?;
     let calibration = MidstrokeCalibration::from_linear_model(&spec.params, &spec.window)?;
     let axis = spec.axis();
@@ -111,7 +111,7 @@ pub fn compute(spec: &ErrorMapSpec, progress: impl Fn() + Sync) -> Result<ErrorM
             let e = estimate - w;
             Ok([e.x, e.y, e.z])
         })
-        .collect::<Result<_, ParamError>>()?;
+        .collect::<Result<_, FieldError>>()?;
     let error = [0, 1, 2].map(|a| errors.iter().map(|e| e[a]).collect::<Vec<_>>());
     let stat = |f: fn(&[f64]) -> f64| AxisErrors {
         roll: f(&error[0]),

@@ -6,32 +6,16 @@
 //! per step.
 
 use crate::dynamics::{acceleration, FrameRates, Oscillator};
-use crate::params::{HaltereParams, Model, ParamError};
+use crate::params::{HaltereParams, Model};
 use crate::stroke::{Stroke, StrokeSample, StrokeTable};
 use haltere_frames::haltere::HalterePairFrames;
-use haltere_frames::{BodyFrd, Side};
+use haltere_frames::{BodyFrd, BodyRates, FieldError, Side};
 
 /// Out-of-plane state of one haltere: θ (rad) and θ' (rad/s), in its own frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HaltereState {
     pub theta: f64,
     pub theta_dot: f64,
-}
-
-/// Body rate W (FRD, rad/s) and dW/dt (rad/s²) at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct BodyRates {
-    pub w: BodyFrd,
-    pub w_dot: BodyFrd,
-}
-
-impl BodyRates {
-    pub fn constant(w: BodyFrd) -> Self {
-        Self {
-            w,
-            w_dot: BodyFrd::zeros(),
-        }
-    }
 }
 
 /// One classical RK4 step of θ'' = f(θ, θ', t) over `dt`, with the inputs
@@ -109,7 +93,7 @@ pub struct Haltere {
 }
 
 impl Haltere {
-    pub fn new(params: HaltereParams) -> Result<Self, ParamError> {
+    pub fn new(params: HaltereParams) -> Result<Self, FieldError> {
         params.validate()?;
         Ok(Self {
             osc: Oscillator::new(params.omega_n(), params.damping_ratio),
@@ -171,7 +155,7 @@ pub struct HalterePair {
 }
 
 impl HalterePair {
-    pub fn new(params: HaltereParams) -> Result<Self, ParamError> {
+    pub fn new(params: HaltereParams) -> Result<Self, FieldError> {
         params.validate()?;
         Ok(Self {
             osc: Oscillator::new(params.omega_n(), params.damping_ratio),

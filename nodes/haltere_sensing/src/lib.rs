@@ -24,5 +24,6 @@ pub mod params;
 pub mod streaming;
 pub mod stroke;
 
-pub use integrator::{BodyRates, Haltere, HalterePair, HaltereState};
-pub use params::{HaltereParams, Model, ParamError, StrokeForm};
+pub use haltere_frames::BodyRates;
+pub use integrator::{Haltere, HalterePair, HaltereState};
+pub use params::{HaltereParams, Model, StrokeForm};

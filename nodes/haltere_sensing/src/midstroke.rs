@@ -13,9 +13,9 @@
 
 use crate::dynamics::FrameRates;
 use crate::integrator::{Haltere, HalterePair, HaltereState};
-use crate::params::{HaltereParams, Model, ParamError};
+use crate::params::{HaltereParams, Model};
 use haltere_frames::haltere::HaltereRates;
-use haltere_frames::{BodyFrd, Side};
+use haltere_frames::{BodyFrd, FieldError, Side};
 use serde::{Deserialize, Serialize};
 
 /// One mid-stroke crossing of a haltere.
@@ -143,12 +143,12 @@ impl Default for AveragingWindow {
 }
 
 impl AveragingWindow {
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if self.cycles == 0 {
-            return Err(ParamError::new("cycles", "must be at least 1"));
+            return Err(FieldError::new("cycles", "must be at least 1"));
         }
         if self.averaged_cycles == 0 || self.averaged_cycles > self.cycles {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "averaged_cycles",
                 format!(
                     "must be between 1 and cycles ({}), got {}",
@@ -199,7 +199,7 @@ pub fn haltere_features(
     params: &HaltereParams,
     omega: &HaltereRates,
     window: &AveragingWindow,
-) -> Result<MidstrokeFeatures, ParamError> {
+) -> Result<MidstrokeFeatures, FieldError> {
     window.validate()?;
     let mut h = Haltere::new(*params)?;
     let mut tracker = MidstrokeTracker::new(params);
@@ -227,7 +227,7 @@ pub fn pair_features(
     params: &HaltereParams,
     w: &BodyFrd,
     window: &AveragingWindow,
-) -> Result<[MidstrokeFeatures; 2], ParamError> {
+) -> Result<[MidstrokeFeatures; 2], FieldError> {
     window.validate()?;
     let mut pair = HalterePair::new(*params)?;
     let mut trackers = [MidstrokeTracker::new(params), MidstrokeTracker::new(params)];
@@ -269,7 +269,7 @@ impl MidstrokeCalibration {
     pub fn from_linear_model(
         params: &HaltereParams,
         window: &AveragingWindow,
-    ) -> Result<Self, ParamError> {
+    ) -> Result<Self, FieldError> {
         let linear = HaltereParams {
             model: Model::Linear,
             ..*params

@@ -1,6 +1,6 @@
 //! Typed, validated parameters of the haltere model.
 
-use haltere_frames::hz_to_rad_s;
+use haltere_frames::{hz_to_rad_s, FieldError};
 use serde::{Deserialize, Serialize};
 
 /// Which equation of motion to integrate.
@@ -61,23 +61,6 @@ impl StrokeForm {
         match self {
             StrokeForm::Sine => "sine",
             StrokeForm::Triangle => "triangle",
-        }
-    }
-}
-
-/// A parameter that failed validation; `field` names it as the user wrote it.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid {field}: {reason}")]
-pub struct ParamError {
-    pub field: &'static str,
-    pub reason: String,
-}
-
-impl ParamError {
-    pub fn new(field: &'static str, reason: impl Into<String>) -> Self {
-        Self {
-            field,
-            reason: reason.into(),
         }
     }
 }
@@ -162,13 +145,13 @@ impl HaltereParams {
     ///
     /// The step must satisfy `fastest_rate · dt ≤ 1`: RK4 is stable to 2.8 on
     /// both axes, and at 1 its per-step amplitude error is below 1 % (ωdt)⁶/144.
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         positive_finite("beat_freq_hz", self.beat_freq_hz)?;
         positive_finite("natural_freq_hz", self.natural_freq_hz)?;
         positive_finite("stroke_amplitude", self.stroke_amplitude)?;
         positive_finite("dt", self.dt)?;
         if !self.damping_ratio.is_finite() || self.damping_ratio < 0.0 {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "damping_ratio",
                 format!("must be finite and ≥ 0, got {}", self.damping_ratio),
             ));
@@ -177,7 +160,7 @@ impl HaltereParams {
             && self.setback_alpha > 0.0
             && self.setback_alpha < std::f64::consts::FRAC_PI_2)
         {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "setback_alpha",
                 format!(
                     "must lie strictly between 0 and π/2 rad so that (3-9)–(3-10) are defined, got {}",
@@ -187,7 +170,7 @@ impl HaltereParams {
         }
         let omega_dt = self.fastest_rate() * self.dt;
         if omega_dt > MAX_OMEGA_DT {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "dt",
                 format!(
                     "{} s is too large: the fastest rate of the model is {:.1} rad/s \
@@ -202,16 +185,16 @@ impl HaltereParams {
     }
 
     /// Returns `self` if valid.
-    pub fn validated(self) -> Result<Self, ParamError> {
+    pub fn validated(self) -> Result<Self, FieldError> {
         self.validate().map(|()| self)
     }
 }
 
-fn positive_finite(field: &'static str, v: f64) -> Result<(), ParamError> {
+fn positive_finite(field: &'static str, v: f64) -> Result<(), FieldError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ParamError::new(
+        Err(FieldError::new(
             field,
             format!("must be finite and > 0, got {v}"),
         ))

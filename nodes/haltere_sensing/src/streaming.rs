@@ -31,9 +31,9 @@
 //!
 //! The haltere clock `t = (stamp − t₀)` drives the stroke γ = A sin(ωh t).
 
-use crate::integrator::{BodyRates, HalterePair, HaltereState};
-use crate::params::{HaltereParams, ParamError};
-use haltere_frames::BodyFrd;
+use crate::integrator::{HalterePair, HaltereState};
+use crate::params::HaltereParams;
+use haltere_frames::{BodyFrd, BodyRates, FieldError};
 use std::f64::consts::TAU;
 
 /// One rate sample: sim time (ns) and the body rate (FRD, rad/s).
@@ -64,15 +64,15 @@ impl Default for StreamParams {
 }
 
 impl StreamParams {
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         if !(self.max_interp_gap.is_finite() && self.max_interp_gap > 0.0) {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "max_interp_gap",
                 format!("must be finite and > 0 s, got {}", self.max_interp_gap),
             ));
         }
         if !(self.reset_gap.is_finite() && self.reset_gap >= self.max_interp_gap) {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "reset_gap",
                 format!(
                     "must be finite and ≥ max_interp_gap ({} s), got {}",
@@ -154,7 +154,7 @@ pub struct RateStream {
 }
 
 impl RateStream {
-    pub fn new(params: HaltereParams, stream: StreamParams) -> Result<Self, ParamError> {
+    pub fn new(params: HaltereParams, stream: StreamParams) -> Result<Self, FieldError> {
         stream.validate()?;
         Ok(Self {
             pair: HalterePair::new(params)?,

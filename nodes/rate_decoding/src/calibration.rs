@@ -35,11 +35,11 @@ use crate::decoder::{
 };
 use crate::reference::{DemodCalibration, DemodSideDecoder, MidstrokeSideDecoder};
 use haltere_frames::haltere::HaltereRates;
-use haltere_frames::Side;
+use haltere_frames::{FieldError, Side};
 use haltere_sensing::campaniform::{CampaniformField, CampaniformParams};
 use haltere_sensing::dynamics::FrameRates;
 use haltere_sensing::midstroke::{AveragingWindow, MidstrokeCalibration};
-use haltere_sensing::{Haltere, HaltereParams, Model, ParamError};
+use haltere_sensing::{Haltere, HaltereParams, Model};
 use serde::{Deserialize, Serialize};
 
 /// Which decoder.
@@ -108,7 +108,7 @@ impl Default for CalibrationSpec {
 }
 
 impl CalibrationSpec {
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         self.window.validate()?;
         if self.saturation_fractions.is_empty()
             || self
@@ -116,7 +116,7 @@ impl CalibrationSpec {
                 .iter()
                 .any(|f| !(f.is_finite() && *f > 0.0))
         {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "saturation_fractions",
                 "needs at least one finite fraction > 0",
             ));
@@ -135,7 +135,7 @@ pub fn drive_side<D: SideDecoder>(
     window: &AveragingWindow,
     dec: &mut D,
     mut on_cycle: impl FnMut(&SideEstimate, &D),
-) -> Result<(), ParamError> {
+) -> Result<(), FieldError> {
     window.validate()?;
     let mut h = Haltere::new(*params)?;
     let mut f = field.map(|p| CampaniformField::new(p, side)).transpose()?;
@@ -194,7 +194,7 @@ fn peak_tension_per_rate(
     side: Side,
     omega: HaltereRates,
     window: &AveragingWindow,
-) -> Result<f64, ParamError> {
+) -> Result<f64, FieldError> {
     let mut h = Haltere::new(*params)?;
     let f = CampaniformField::new(field, side)?;
     let rates = [FrameRates {
@@ -218,7 +218,7 @@ pub fn calibrate_campaniform(
     params: &HaltereParams,
     field: &CampaniformParams,
     spec: &CalibrationSpec,
-) -> Result<CampaniformCalibration, ParamError> {
+) -> Result<CampaniformCalibration, FieldError> {
     spec.validate()?;
     field.validate()?;
     let w = &spec.window;
@@ -261,7 +261,7 @@ pub fn calibrate_campaniform(
             if den > 0.0 {
                 Ok(num / den)
             } else {
-                Err(ParamError::new(
+                Err(FieldError::new(
                     what,
                     "calibration produced no spikes: the field is too coarse for the calibration rates",
                 ))
@@ -271,7 +271,7 @@ pub fn calibrate_campaniform(
             if n > 0 {
                 Ok(s / f64::from(n))
             } else {
-                Err(ParamError::new(
+                Err(FieldError::new(
                     what,
                     "calibration saw no downstroke burst under pure yaw",
                 ))
@@ -298,7 +298,7 @@ pub fn calibrate_campaniform(
 pub fn calibrate_midstroke(
     params: &HaltereParams,
     spec: &CalibrationSpec,
-) -> Result<MidstrokeCalibration, ParamError> {
+) -> Result<MidstrokeCalibration, FieldError> {
     MidstrokeCalibration::from_linear_model(params, &spec.window)
 }
 
@@ -306,7 +306,7 @@ pub fn calibrate_midstroke(
 pub fn calibrate_demod(
     params: &HaltereParams,
     spec: &CalibrationSpec,
-) -> Result<DemodCalibration, ParamError> {
+) -> Result<DemodCalibration, FieldError> {
     let linear = HaltereParams {
         model: Model::Linear,
         ..*params
@@ -316,7 +316,7 @@ pub fn calibrate_demod(
         omega3_at_wh: [1.0, 0.0],
         omega1_at_2wh: [1.0, 0.0],
     };
-    let mean = |omega: HaltereRates, h: usize| -> Result<[f64; 2], ParamError> {
+    let mean = |omega: HaltereRates, h: usize| -> Result<[f64; 2], FieldError> {
         let mut tap = ProjectionTap {
             inner: DemodSideDecoder::new(&linear, neutral),
             h,
@@ -375,7 +375,7 @@ pub fn calibrate(
     params: &HaltereParams,
     field: &CampaniformParams,
     spec: &CalibrationSpec,
-) -> Result<Calibration, ParamError> {
+) -> Result<Calibration, FieldError> {
     Ok(match kind {
         DecoderKind::Campaniform => {
             Calibration::Campaniform(calibrate_campaniform(params, field, spec)?)
@@ -391,7 +391,7 @@ pub fn build_decoder(
     params: &HaltereParams,
     cal: &Calibration,
     muscle_tau: Option<f64>,
-) -> Result<Box<dyn RateDecoder>, ParamError> {
+) -> Result<Box<dyn RateDecoder>, FieldError> {
     params.validate()?;
     let stroke = match cal {
         Calibration::Campaniform(c) => Some(c.stroke),
@@ -400,7 +400,7 @@ pub fn build_decoder(
     };
     if let Some(s) = stroke {
         if s != params.stroke {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "stroke",
                 format!(
                     "the calibration was found for the {} stroke but the haltere uses {} (ERRATA item 8: calibrate per stroke form)",
@@ -412,7 +412,7 @@ pub fn build_decoder(
     }
     if let Some(tau) = muscle_tau {
         if !(tau.is_finite() && tau >= 0.0) {
-            return Err(ParamError::new(
+            return Err(FieldError::new(
                 "muscle_tau",
                 format!("must be finite and ≥ 0 s, got {tau}"),
             ));

@@ -34,8 +34,9 @@
 use crate::calibration::{build_decoder, calibrate, Calibration, CalibrationSpec, DecoderKind};
 use crate::decoder::CycleEstimate;
 use crate::sim::{run, ConstantRates, RateSource, SineRates};
+use haltere_frames::FieldError;
 use haltere_sensing::campaniform::CampaniformParams;
-use haltere_sensing::{HaltereParams, ParamError};
+use haltere_sensing::HaltereParams;
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -154,7 +155,7 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn run(&self, src: &dyn RateSource, cycles: u32) -> Result<crate::sim::Run, ParamError> {
+    fn run(&self, src: &dyn RateSource, cycles: u32) -> Result<crate::sim::Run, FieldError> {
         // + 1 for the partial first cycle.
         let duration = f64::from(cycles + 1) * self.params.period();
         run(
@@ -167,14 +168,14 @@ impl Ctx<'_> {
         )
     }
 
-    fn steady(&self, w: Vector3<f64>) -> Result<Vec<CycleEstimate>, ParamError> {
+    fn steady(&self, w: Vector3<f64>) -> Result<Vec<CycleEstimate>, FieldError> {
         let s = self.spec;
         let r = self.run(&ConstantRates(w), s.settle_cycles + s.average_cycles)?;
         let n = r.cycles.len();
         Ok(r.cycles[n.saturating_sub(s.average_cycles as usize)..].to_vec())
     }
 
-    fn steady_mean(&self, w: Vector3<f64>) -> Result<[f64; 3], ParamError> {
+    fn steady_mean(&self, w: Vector3<f64>) -> Result<[f64; 3], FieldError> {
         let c = self.steady(w)?;
         let k = 1.0 / c.len().max(1) as f64;
         Ok(c.iter().fold([0.0; 3], |a, e| {
@@ -235,7 +236,7 @@ pub fn fundamental(t: &[f64], y: &[f64], omega: f64) -> (f64, f64) {
     (x[0].hypot(x[1]), x[1].atan2(x[0]))
 }
 
-fn axis_sheet(ctx: &Ctx, axis: usize) -> Result<(AxisSheet, f64), ParamError> {
+fn axis_sheet(ctx: &Ctx, axis: usize) -> Result<(AxisSheet, f64), FieldError> {
     let spec = ctx.spec;
     let p = ctx.params;
     // Sweep, both signs.
@@ -295,7 +296,7 @@ fn axis_sheet(ctx: &Ctx, axis: usize) -> Result<(AxisSheet, f64), ParamError> {
         .collect();
     let detected: Vec<bool> = levels
         .par_iter()
-        .map(|&r| -> Result<bool, ParamError> {
+        .map(|&r| -> Result<bool, FieldError> {
             for s in [1.0, -1.0] {
                 let c = ctx.steady(unit(axis, s * r))?;
                 let mean = c.iter().map(|e| e.body_filtered[axis]).sum::<f64>() / c.len() as f64;
@@ -319,7 +320,7 @@ fn axis_sheet(ctx: &Ctx, axis: usize) -> Result<(AxisSheet, f64), ParamError> {
     let sine: Vec<(f64, f64, f64)> = spec
         .sine_freqs_hz
         .par_iter()
-        .map(|&f| -> Result<(f64, f64, f64), ParamError> {
+        .map(|&f| -> Result<(f64, f64, f64), FieldError> {
             let src = SineRates {
                 axis,
                 amplitude: r_ref,
@@ -409,11 +410,11 @@ pub fn compute(
     params: &HaltereParams,
     field: &CampaniformParams,
     spec: &DatasheetSpec,
-) -> Result<Datasheet, ParamError> {
+) -> Result<Datasheet, FieldError> {
     params.validate()?;
     field.validate()?;
     if spec.average_cycles == 0 {
-        return Err(ParamError::new("average_cycles", "must be at least 1"));
+        return Err(FieldError::new("average_cycles", "must be at least 1"));
     }
     let cal = calibrate(kind, params, field, &spec.calibration)?;
     let ctx = Ctx {

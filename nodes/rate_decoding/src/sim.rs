@@ -2,9 +2,9 @@
 //! → campaniform fields (§4.2.2) → a decoder → one estimate per cycle.
 
 use crate::decoder::{AfferentStep, CycleEstimate, DecoderStats, RateDecoder, SideSample};
-use haltere_frames::BodyFrd;
+use haltere_frames::{BodyFrd, FieldError};
 use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
-use haltere_sensing::{BodyRates, HalterePair, HaltereParams, ParamError};
+use haltere_sensing::{BodyRates, HalterePair, HaltereParams};
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
@@ -110,7 +110,7 @@ impl Chain {
         params: &HaltereParams,
         field: &CampaniformParams,
         decoder: Box<dyn RateDecoder>,
-    ) -> Result<Self, ParamError> {
+    ) -> Result<Self, FieldError> {
         Ok(Self {
             pair: HalterePair::new(*params)?,
             fields: CampaniformPair::new(field)?,
@@ -189,9 +189,9 @@ pub fn run(
     source: &dyn RateSource,
     duration: f64,
     record_steps: bool,
-) -> Result<Run, ParamError> {
+) -> Result<Run, FieldError> {
     if !(duration.is_finite() && duration > 0.0) {
-        return Err(ParamError::new(
+        return Err(FieldError::new(
             "duration",
             format!("must be finite and > 0 s, got {duration}"),
         ));

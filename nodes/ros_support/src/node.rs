@@ -78,7 +78,7 @@ impl<P: NodeParams> RosNode<P> {
             .validate()
             .map_err(|e| crate::params::ParamsError::Value {
                 origin: "parameters".into(),
-                reason: e.to_string(),
+                reason: crate::params::refused(&e),
             })?;
 
         let domain_id = crate::domain::domain_id_from_env()?;

@@ -44,29 +44,14 @@ use tokio::sync::watch;
 /// The built-in parameter every ROS 2 node has.
 pub const USE_SIM_TIME: &str = "use_sim_time";
 
-/// A parameter value that failed validation: the dotted name and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid parameter '{field}': {reason}")]
-pub struct FieldError {
-    pub field: String,
-    pub reason: String,
-}
+/// A parameter value that failed validation: the dotted name and why (the
+/// workspace's one field error, re-exported for the nodes).
+pub use haltere_frames::FieldError;
 
-impl FieldError {
-    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            reason: reason.into(),
-        }
-    }
-
-    /// Prefixes the field with `prefix.` (for a nested struct's error).
-    pub fn within(self, prefix: &str) -> Self {
-        Self {
-            field: format!("{prefix}.{}", self.field),
-            reason: self.reason,
-        }
-    }
+/// How a node reports a refused parameter, at start-up and to a
+/// `set_parameters` caller: `invalid parameter 'haltere.dt': must be > 0`.
+pub fn refused(e: &FieldError) -> String {
+    format!("invalid parameter '{}': {}", e.field, e.reason)
 }
 
 /// One node's parameter struct.
@@ -243,7 +228,7 @@ pub fn apply_parameter<P: NodeParams>(
     *leaf = parameter_to_json(value, leaf, int_as_double)
         .map_err(|e| format!("parameter '{name}': {e}"))?;
     let p: P = serde_json::from_value(json).map_err(|e| format!("parameter '{name}': {e}"))?;
-    p.validate().map_err(|e| e.to_string())?;
+    p.validate().map_err(|e| refused(&e))?;
     Ok(p)
 }
 

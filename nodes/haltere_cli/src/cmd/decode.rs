@@ -6,10 +6,11 @@ use crate::output::{write_json, CliError, CliResult};
 use crate::plot::{stacked_line_charts, Axes, Series, PALETTE};
 use clap::{Args, ValueEnum};
 use haltere_frames::haltere::HalterePairFrames;
+use haltere_frames::FieldError;
 use haltere_sensing::campaniform::{
     CampaniformParams, Redraw, StochasticThresholds, TensionPolarity, ThresholdNoise,
 };
-use haltere_sensing::{HaltereParams, Model, ParamError, StrokeForm};
+use haltere_sensing::{HaltereParams, Model, StrokeForm};
 use rate_decoding::metrics::{body_metrics, AxisMetrics, Output};
 use rate_decoding::rates_csv::RateTable;
 use rate_decoding::sim::{run, Ch4Case, RateSource, Run};
@@ -112,8 +113,8 @@ impl FieldArgs {
 }
 
 /// A field or decoder parameter error as a usage error naming the option.
-pub fn field_usage(e: ParamError) -> CliError {
-    let flag = match e.field {
+pub fn field_usage(e: FieldError) -> CliError {
+    let flag = match e.field.as_str() {
         "count" => "--sensilla",
         "threshold_min" => "--threshold-min",
         "threshold_max" => "--threshold-max",

@@ -91,14 +91,15 @@ impl Default for SensingNodeParams {
 
 impl NodeParams for SensingNodeParams {
     fn validate(&self) -> Result<(), FieldError> {
-        let nested = |prefix: &str, e: haltere_sensing::ParamError| {
-            FieldError::new(format!("{prefix}.{}", e.field), e.reason)
-        };
-        self.haltere.validate().map_err(|e| nested("haltere", e))?;
+        self.haltere
+            .validate()
+            .map_err(FieldError::nested("haltere"))?;
         self.campaniform
             .validate()
-            .map_err(|e| nested("campaniform", e))?;
-        self.stream.validate().map_err(|e| nested("stream", e))?;
+            .map_err(FieldError::nested("campaniform"))?;
+        self.stream
+            .validate()
+            .map_err(FieldError::nested("stream"))?;
         if self.state_decimation == 0 {
             return Err(FieldError::new("state_decimation", "must be ≥ 1"));
         }

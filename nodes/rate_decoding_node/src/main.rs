@@ -94,13 +94,12 @@ impl Default for DecodingNodeParams {
 
 impl NodeParams for DecodingNodeParams {
     fn validate(&self) -> Result<(), FieldError> {
-        let nested = |prefix: &str, e: haltere_sensing::ParamError| {
-            FieldError::new(format!("{prefix}.{}", e.field), e.reason)
-        };
-        self.haltere.validate().map_err(|e| nested("haltere", e))?;
+        self.haltere
+            .validate()
+            .map_err(FieldError::nested("haltere"))?;
         self.campaniform
             .validate()
-            .map_err(|e| nested("campaniform", e))?;
+            .map_err(FieldError::nested("campaniform"))?;
         if self.frame_id.trim().is_empty() {
             return Err(FieldError::new("frame_id", "must not be empty (REP-145)"));
         }
