@@ -15,6 +15,10 @@ find_package(geometry_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/HaltereAfferents.msg"
   "msg/HaltereState.msg"
+  "msg/HaltereRateCycle.msg"
+  "msg/LockstepProgress.msg"
+  "msg/NavCommand.msg"
+  "msg/ControlDebug.msg"
   DEPENDENCIES std_msgs builtin_interfaces geometry_msgs
 )
 

@@ -4,9 +4,12 @@
   <name>haltere_msgs</name>
   <version>0.1.0</version>
   <description>
-    Interfaces of the haltere gyro nodes: campaniform afferent spikes
-    (HaltereAfferents) and the raw haltere deflection state (HaltereState).
-    The Rust crate in the same directory mirrors them field for field.
+    Interfaces of the haltere nodes: campaniform afferent spikes
+    (HaltereAfferents), the raw haltere deflection state (HaltereState), the
+    behaviour's command beside its Twist (NavCommand), the controller's
+    internals (ControlDebug), lockstep progress (LockstepProgress) and one
+    decoded stroke cycle with its span (HaltereRateCycle). The Rust crate in
+    the same directory mirrors them field for field.
   </description>
   <maintainer email="haltere@example.invalid">haltere developers</maintainer>
   <license>MIT OR Apache-2.0</license>

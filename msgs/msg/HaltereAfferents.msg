@@ -59,3 +59,8 @@ geometry_msgs/Vector3 linear_acceleration
 # input did not provide a linear acceleration (then linear_acceleration is
 # zero), all zeros means provided with unknown covariance.
 float64[9] linear_acceleration_covariance
+
+# Stamp of that Imu, the latest one accepted when this message was
+# published (sim time): the cycle's afferents exist from then on. Lockstep
+# uses it to know at which plant step the decoded estimate becomes available.
+builtin_interfaces/Time input_stamp

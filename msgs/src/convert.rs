@@ -15,7 +15,7 @@ use haltere_frames::{
 };
 use nalgebra::{Matrix3, Matrix6, Point3, UnitQuaternion};
 
-use crate::{Point, Quaternion, Vector3, Wrench};
+use crate::{Header, Point, Pose, Quaternion, Time, Transform, TransformStamped, Vector3, Wrench};
 
 impl From<nalgebra::Vector3<f64>> for Vector3 {
     fn from(v: nalgebra::Vector3<f64>) -> Self {
@@ -177,6 +177,77 @@ impl Wrench {
     }
 }
 
+impl From<Pose> for Transform {
+    /// The transform that places a child frame at `pose` (no frame change).
+    fn from(p: Pose) -> Self {
+        Transform {
+            translation: Vector3 {
+                x: p.position.x,
+                y: p.position.y,
+                z: p.position.z,
+            },
+            rotation: p.orientation,
+        }
+    }
+}
+
+impl From<Transform> for Pose {
+    /// The pose of the child frame (no frame change).
+    fn from(t: Transform) -> Self {
+        Pose {
+            position: Point {
+                x: t.translation.x,
+                y: t.translation.y,
+                z: t.translation.z,
+            },
+            orientation: t.rotation,
+        }
+    }
+}
+
+impl TransformStamped {
+    /// The tf edge `world_frame` → `body_frame` at `stamp`, from the body's
+    /// position (m, world ENU) and attitude (body FLU → world ENU), both
+    /// already in the message frames.
+    pub fn world_to_body(
+        stamp: Time,
+        world_frame: impl Into<String>,
+        body_frame: impl Into<String>,
+        position_enu: Point,
+        attitude_flu_enu: Quaternion,
+    ) -> TransformStamped {
+        TransformStamped {
+            header: Header::new(stamp, world_frame),
+            child_frame_id: body_frame.into(),
+            transform: Pose {
+                position: position_enu,
+                orientation: attitude_flu_enu,
+            }
+            .into(),
+        }
+    }
+
+    /// The same edge from the dissertation's state: position (m, world NED)
+    /// and attitude (body FRD → world NED), converted by
+    /// [`Point::from_world_ned`] and [`Quaternion::from_attitude_frd_ned`]
+    /// (`haltere_frames`).
+    pub fn world_to_body_from_ned(
+        stamp: Time,
+        world_frame: impl Into<String>,
+        body_frame: impl Into<String>,
+        position_ned: &nalgebra::Vector3<f64>,
+        attitude_frd_ned: &UnitQuaternion<f64>,
+    ) -> TransformStamped {
+        TransformStamped::world_to_body(
+            stamp,
+            world_frame,
+            body_frame,
+            Point::from_world_ned(position_ned),
+            Quaternion::from_attitude_frd_ned(attitude_frd_ned),
+        )
+    }
+}
+
 /// A 3×3 matrix as a row-major `float64[9]` covariance.
 pub fn matrix3_to_row_major(m: &Matrix3<f64>) -> [f64; 9] {
     std::array::from_fn(|i| m[(i / 3, i % 3)])
@@ -256,6 +327,34 @@ mod tests {
         assert_eq!(Point::from_world_ned(&p).to_world_ned(), p);
         let (f, t) = Wrench::from_body_frd(&w_frd, &p).to_body_frd();
         assert_eq!((f, t), (w_frd, p));
+    }
+
+    #[test]
+    fn world_to_body_transform_maps_body_points_like_the_attitude() {
+        let q = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+        let p_ned = nalgebra::Vector3::new(2.0, -1.0, -0.5);
+        let t = TransformStamped::world_to_body_from_ned(
+            Time { sec: 3, nanosec: 5 },
+            "odom",
+            "base_link",
+            &p_ned,
+            &q,
+        );
+        assert_eq!(t.header.frame_id, "odom");
+        assert_eq!(t.child_frame_id, "base_link");
+        assert_eq!(t.transform.translation.z, 0.5, "ENU up = -NED down");
+        // A point fixed in the body, in FLU, lands where the NED state puts it.
+        let x_frd = nalgebra::Vector3::new(0.1, 0.2, 0.3);
+        let r = t.transform.rotation.to_unit_quaternion().unwrap();
+        let tr = nalgebra::Vector3::from(t.transform.translation);
+        let world_enu = r * nalgebra::Vector3::from(Vector3::from_body_frd(&x_frd)) + tr;
+        assert_relative_eq!(
+            Vector3::from(world_enu).to_world_ned(),
+            q * x_frd + p_ned,
+            epsilon = 1e-12
+        );
+        let pose = Pose::from(t.transform);
+        assert_eq!(Transform::from(pose), t.transform);
     }
 
     #[test]

@@ -9,6 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::{ros_type, serde_array, Header};
 
+/// The definition of `Vector3` and `Point`.
+const XYZ: &str = "float64 x\nfloat64 y\nfloat64 z\n";
+
 /// [`geometry_msgs/msg/Vector3`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Vector3.msg):
 /// a free vector. Its unit is that of the field holding it (rad/s, m/s², N, …).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -20,7 +23,7 @@ pub struct Vector3 {
     /// z component, in the enclosing field's unit and frame.
     pub z: f64,
 }
-ros_type!(Vector3, "geometry_msgs", "Vector3");
+ros_type!(Vector3, "geometry_msgs", "Vector3", XYZ);
 
 /// [`geometry_msgs/msg/Point`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Point.msg):
 /// a position.
@@ -33,7 +36,7 @@ pub struct Point {
     /// z coordinate, m, in the enclosing message's frame.
     pub z: f64,
 }
-ros_type!(Point, "geometry_msgs", "Point");
+ros_type!(Point, "geometry_msgs", "Point", XYZ);
 
 /// [`geometry_msgs/msg/Quaternion`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Quaternion.msg):
 /// an orientation, Hamilton convention (the same as nalgebra's
@@ -51,7 +54,12 @@ pub struct Quaternion {
     /// Scalar part (dimensionless).
     pub w: f64,
 }
-ros_type!(Quaternion, "geometry_msgs", "Quaternion");
+ros_type!(
+    Quaternion,
+    "geometry_msgs",
+    "Quaternion",
+    "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
+);
 
 impl Default for Quaternion {
     fn default() -> Self {
@@ -73,7 +81,12 @@ pub struct Pose {
     /// Attitude, child (body FLU) → parent (world ENU).
     pub orientation: Quaternion,
 }
-ros_type!(Pose, "geometry_msgs", "Pose");
+ros_type!(
+    Pose,
+    "geometry_msgs",
+    "Pose",
+    "Point position\nQuaternion orientation\n"
+);
 
 /// [`geometry_msgs/msg/PoseWithCovariance`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/PoseWithCovariance.msg).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -86,7 +99,12 @@ pub struct PoseWithCovariance {
     #[serde(with = "serde_array")]
     pub covariance: [f64; 36],
 }
-ros_type!(PoseWithCovariance, "geometry_msgs", "PoseWithCovariance");
+ros_type!(
+    PoseWithCovariance,
+    "geometry_msgs",
+    "PoseWithCovariance",
+    "Pose pose\nfloat64[36] covariance\n"
+);
 
 impl Default for PoseWithCovariance {
     fn default() -> Self {
@@ -106,7 +124,12 @@ pub struct Twist {
     /// Angular velocity, rad/s, in the enclosing message's frame (body FLU here).
     pub angular: Vector3,
 }
-ros_type!(Twist, "geometry_msgs", "Twist");
+ros_type!(
+    Twist,
+    "geometry_msgs",
+    "Twist",
+    "Vector3 linear\nVector3 angular\n"
+);
 
 /// [`geometry_msgs/msg/TwistWithCovariance`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/TwistWithCovariance.msg).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -119,7 +142,12 @@ pub struct TwistWithCovariance {
     #[serde(with = "serde_array")]
     pub covariance: [f64; 36],
 }
-ros_type!(TwistWithCovariance, "geometry_msgs", "TwistWithCovariance");
+ros_type!(
+    TwistWithCovariance,
+    "geometry_msgs",
+    "TwistWithCovariance",
+    "Twist twist\nfloat64[36] covariance\n"
+);
 
 impl Default for TwistWithCovariance {
     fn default() -> Self {
@@ -138,7 +166,12 @@ pub struct TwistStamped {
     /// Linear (m/s) and angular (rad/s) velocity in `header.frame_id`.
     pub twist: Twist,
 }
-ros_type!(TwistStamped, "geometry_msgs", "TwistStamped");
+ros_type!(
+    TwistStamped,
+    "geometry_msgs",
+    "TwistStamped",
+    "std_msgs/Header header\nTwist twist\n"
+);
 
 /// [`geometry_msgs/msg/Wrench`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Wrench.msg):
 /// force and torque.
@@ -150,7 +183,12 @@ pub struct Wrench {
     /// (body FLU here).
     pub torque: Vector3,
 }
-ros_type!(Wrench, "geometry_msgs", "Wrench");
+ros_type!(
+    Wrench,
+    "geometry_msgs",
+    "Wrench",
+    "Vector3 force\nVector3 torque\n"
+);
 
 /// [`geometry_msgs/msg/WrenchStamped`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/WrenchStamped.msg).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -160,4 +198,45 @@ pub struct WrenchStamped {
     /// Force (N) and torque (N·m) in `header.frame_id`.
     pub wrench: Wrench,
 }
-ros_type!(WrenchStamped, "geometry_msgs", "WrenchStamped");
+ros_type!(
+    WrenchStamped,
+    "geometry_msgs",
+    "WrenchStamped",
+    "std_msgs/Header header\nWrench wrench\n"
+);
+
+/// [`geometry_msgs/msg/Transform`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/Transform.msg):
+/// the pose of a child frame in a parent frame, as used by tf2.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Transform {
+    /// Origin of the child frame, m, in the parent frame (world ENU here).
+    pub translation: Vector3,
+    /// Attitude, child (body FLU) → parent (world ENU); it rotates child
+    /// vectors into the parent frame.
+    pub rotation: Quaternion,
+}
+ros_type!(
+    Transform,
+    "geometry_msgs",
+    "Transform",
+    "Vector3 translation\nQuaternion rotation\n"
+);
+
+/// [`geometry_msgs/msg/TransformStamped`](https://github.com/ros2/common_interfaces/blob/rolling/geometry_msgs/msg/TransformStamped.msg):
+/// one edge of the tf2 tree, `header.frame_id` → `child_frame_id`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Sample time (sim time) and the parent frame (world ENU `odom` here).
+    pub header: Header,
+    /// The child frame (body FLU `base_link` here).
+    pub child_frame_id: String,
+    /// Pose of `child_frame_id` in `header.frame_id`: translation m,
+    /// rotation child → parent.
+    pub transform: Transform,
+}
+ros_type!(
+    TransformStamped,
+    "geometry_msgs",
+    "TransformStamped",
+    "std_msgs/Header header\nstring child_frame_id\nTransform transform\n"
+);

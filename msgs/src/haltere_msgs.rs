@@ -46,6 +46,8 @@ pub struct HaltereAfferents {
     /// `[0] = −1`: not provided ([`Imu::COVARIANCE_NOT_PROVIDED`], the
     /// [`Default`]).
     pub linear_acceleration_covariance: [f64; 9],
+    /// Stamp of that Imu, the latest accepted when the message was published.
+    pub input_stamp: Time,
 }
 
 impl Default for HaltereAfferents {
@@ -62,10 +64,16 @@ impl Default for HaltereAfferents {
             theta_dot: Vec::new(),
             linear_acceleration: Vector3::default(),
             linear_acceleration_covariance: Imu::COVARIANCE_NOT_PROVIDED,
+            input_stamp: Time::ZERO,
         }
     }
 }
-ros_type!(HaltereAfferents, "haltere_msgs", "HaltereAfferents");
+ros_type!(
+    HaltereAfferents,
+    "haltere_msgs",
+    "HaltereAfferents",
+    include_str!("../msg/HaltereAfferents.msg")
+);
 
 /// `haltere_msgs/msg/HaltereState` (`msg/HaltereState.msg`): the raw state
 /// of one haltere at one integration step, for plotting.
@@ -91,7 +99,12 @@ pub struct HaltereState {
     /// Body rate along the haltere frame's 3-axis (mid-stroke direction), rad/s.
     pub omega3: f64,
 }
-ros_type!(HaltereState, "haltere_msgs", "HaltereState");
+ros_type!(
+    HaltereState,
+    "haltere_msgs",
+    "HaltereState",
+    include_str!("../msg/HaltereState.msg")
+);
 
 /// `frame_id` used for a haltere's frame: `haltere_right` (b) or
 /// `haltere_left` (c).
@@ -254,6 +267,7 @@ mod tests {
                 z: 9.80665,
             },
             linear_acceleration_covariance: [0.0; 9],
+            input_stamp: Time { sec: 2, nanosec: 0 },
         }
     }
 

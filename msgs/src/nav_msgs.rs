@@ -18,4 +18,12 @@ pub struct Odometry {
     /// Velocity of the body in `child_frame_id`: linear m/s, angular rad/s.
     pub twist: TwistWithCovariance,
 }
-ros_type!(Odometry, "nav_msgs", "Odometry");
+ros_type!(
+    Odometry,
+    "nav_msgs",
+    "Odometry",
+    "std_msgs/Header header\n\
+string child_frame_id\n\
+geometry_msgs/PoseWithCovariance pose\n\
+geometry_msgs/TwistWithCovariance twist\n"
+);

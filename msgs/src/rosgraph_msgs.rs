@@ -14,4 +14,9 @@ pub struct Clock {
     /// Current sim time (no frame).
     pub clock: Time,
 }
-ros_type!(Clock, "rosgraph_msgs", "Clock");
+ros_type!(
+    Clock,
+    "rosgraph_msgs",
+    "Clock",
+    "builtin_interfaces/Time clock\n"
+);

@@ -4,6 +4,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::{ros_type, Header, Quaternion, Vector3};
 
+const IMU: &str = "std_msgs/Header header\n\
+geometry_msgs/Quaternion orientation\n\
+float64[9] orientation_covariance\n\
+geometry_msgs/Vector3 angular_velocity\n\
+float64[9] angular_velocity_covariance\n\
+geometry_msgs/Vector3 linear_acceleration\n\
+float64[9] linear_acceleration_covariance\n";
+
 /// [`sensor_msgs/msg/Imu`](https://github.com/ros2/common_interfaces/blob/rolling/sensor_msgs/msg/Imu.msg),
 /// used as REP-145 says: `frame_id` set, stamp = sample time, each covariance
 /// filled, all zero ("unknown covariance"), or with element 0 = −1 ("this
@@ -27,7 +35,7 @@ pub struct Imu {
     /// 3×3 covariance of `linear_acceleration`, row-major, (m/s²)².
     pub linear_acceleration_covariance: [f64; 9],
 }
-ros_type!(Imu, "sensor_msgs", "Imu");
+ros_type!(Imu, "sensor_msgs", "Imu", IMU);
 
 impl Imu {
     /// REP-145 / `sensor_msgs/Imu`: a covariance whose element 0 is −1 marks
@@ -51,3 +59,21 @@ impl Imu {
         self.linear_acceleration_covariance[0] == -1.0
     }
 }
+
+/// [`sensor_msgs/msg/CompressedImage`](https://github.com/ros2/common_interfaces/blob/rolling/sensor_msgs/msg/CompressedImage.msg):
+/// an encoded image (here only as [`crate::Marker::texture`], left empty).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct CompressedImage {
+    /// Acquisition time and the camera's optical frame.
+    pub header: Header,
+    /// Encoding, e.g. `"jpeg"` or `"png"`; empty for no image.
+    pub format: String,
+    /// The encoded image file, bytes.
+    pub data: Vec<u8>,
+}
+ros_type!(
+    CompressedImage,
+    "sensor_msgs",
+    "CompressedImage",
+    "std_msgs/Header header\nstring format\nuint8[] data\n"
+);

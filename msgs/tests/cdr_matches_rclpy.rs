@@ -4,6 +4,9 @@
 //! which rclpy cannot know without a colcon build, are compared with the
 //! rosbags CDR serializer instead, from the `.msg` files in `msgs/msg/`.
 //!
+//! Types without a PyPI wheel (`tf2_msgs/TFMessage`) are compared with the
+//! rosbags serializer (its Kilted typestore has them) alone.
+//!
 //! Needs the venv: `scripts/setup_python.sh`.
 
 mod common;
@@ -11,10 +14,16 @@ mod common;
 use std::io::Write;
 use std::process::Stdio;
 
+use haltere_msgs::std_srvs::{
+    EmptyRequest, EmptyResponse, SetBoolRequest, SetBoolResponse, TriggerRequest, TriggerResponse,
+};
+use haltere_msgs::visualization_msgs::{MeshFile, UVCoordinate};
 use haltere_msgs::{
-    Clock, HaltereAfferents, HaltereState, Header, Imu, Odometry, Point, Pose, PoseWithCovariance,
-    Quaternion, RosType, Time, Twist, TwistStamped, TwistWithCovariance, Vector3, Wrench,
-    WrenchStamped,
+    Clock, ColorRGBA, CompressedImage, ControlDebug, DiagnosticArray, DiagnosticStatus, Duration,
+    HaltereAfferents, HaltereRateCycle, HaltereState, Header, Imu, KeyValue, LockstepProgress,
+    Marker, MarkerArray, NavCommand, Odometry, Point, Pose, PoseWithCovariance, Quaternion,
+    RosType, TFMessage, Time, Transform, TransformStamped, Twist, TwistStamped,
+    TwistWithCovariance, Vector3, Wrench, WrenchStamped,
 };
 use ros2_client::dds::rustdds::{
     bytes::Bytes,
@@ -178,6 +187,10 @@ fn afferents() -> HaltereAfferents {
             z: 9.80665,
         },
         linear_acceleration_covariance: [0.01, 0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.04],
+        input_stamp: Time {
+            sec: 1_234_567,
+            nanosec: 890_173_456,
+        },
     }
 }
 
@@ -191,6 +204,224 @@ fn haltere_state() -> HaltereState {
         omega1: 0.5,
         omega2: -1.5,
         omega3: 2.5,
+    }
+}
+
+fn transform_stamped(child: &str, k: f64) -> TransformStamped {
+    TransformStamped {
+        header: Header::new(stamp(), "odom"),
+        child_frame_id: child.into(),
+        transform: Transform {
+            translation: Vector3 {
+                x: 1.5 * k,
+                y: -2.25,
+                z: 0.375 + k,
+            },
+            rotation: Quaternion {
+                x: 0.5,
+                y: -0.5,
+                z: 0.5,
+                w: 0.5 * k,
+            },
+        },
+    }
+}
+
+fn color(k: f32) -> ColorRGBA {
+    ColorRGBA::new(0.125 * k, 0.25, 0.5 + 0.125 * k, 0.75)
+}
+
+/// Every field set, the sequences and the embedded texture and mesh too, so
+/// the Kilted-only fields are on the wire.
+fn marker() -> Marker {
+    let mut m = Marker::cylinder(
+        Header::new(stamp(), "odom"),
+        "obstacles",
+        -7,
+        Point {
+            x: 1.0,
+            y: -2.0,
+            z: 0.25,
+        },
+        0.125,
+        1.5,
+        color(1.0),
+    );
+    m.action = Marker::MODIFY;
+    m.pose.orientation = Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: 0.6,
+        w: 0.8,
+    };
+    m.lifetime = Duration {
+        sec: 2,
+        nanosec: 500,
+    };
+    m.frame_locked = true;
+    m.points = vec![
+        Point {
+            x: 0.5,
+            y: 1.5,
+            z: -2.5,
+        },
+        Point {
+            x: -0.25,
+            y: 0.0,
+            z: 3.0,
+        },
+    ];
+    m.colors = vec![color(2.0), color(3.0)];
+    m.texture_resource = "embedded://tex.png".into();
+    m.texture = CompressedImage {
+        header: Header::new(stamp(), "cam"),
+        format: "png".into(),
+        data: vec![0x89, b'P', b'N', b'G', 0, 255],
+    };
+    m.uv_coordinates = vec![
+        UVCoordinate { u: 0.25, v: 0.75 },
+        UVCoordinate { u: 1.0, v: 0.0 },
+    ];
+    m.text = "tree".into();
+    m.mesh_resource = "embedded://m.stl".into();
+    m.mesh_file = MeshFile {
+        filename: "m.stl".into(),
+        data: vec![1, 2, 3],
+    };
+    m.mesh_use_embedded_materials = true;
+    m
+}
+
+fn marker_array() -> MarkerArray {
+    let header = Header::new(stamp(), "odom");
+    MarkerArray {
+        markers: vec![
+            Marker::delete_all(header.clone(), ""),
+            marker(),
+            Marker::sphere(
+                header.clone(),
+                "target",
+                0,
+                Point {
+                    x: 3.0,
+                    y: 4.0,
+                    z: 0.5,
+                },
+                0.25,
+                color(0.0),
+            ),
+            Marker::line_strip_box(
+                header,
+                "bounds",
+                1,
+                Point {
+                    x: -5.0,
+                    y: -5.0,
+                    z: 0.0,
+                },
+                Point {
+                    x: 5.0,
+                    y: 5.0,
+                    z: 2.0,
+                },
+                0.0625,
+                color(4.0),
+            ),
+        ],
+    }
+}
+
+fn diagnostic_status(level: u8, name: &str) -> DiagnosticStatus {
+    let mut s = DiagnosticStatus {
+        level,
+        name: name.into(),
+        message: "rates ok".into(),
+        hardware_id: "hid".into(),
+        values: Vec::new(),
+    };
+    s.push("rate_hz", 200);
+    s.push("dropped", "0");
+    s
+}
+
+fn diagnostic_array() -> DiagnosticArray {
+    DiagnosticArray {
+        header: Header::new(stamp(), ""),
+        status: vec![
+            diagnostic_status(DiagnosticStatus::OK, "haltere_sensing"),
+            diagnostic_status(DiagnosticStatus::ERROR, "rate_decoding: calibration"),
+            DiagnosticStatus::default(),
+        ],
+    }
+}
+
+fn nav_command() -> NavCommand {
+    NavCommand {
+        header: Header::new(stamp(), "odom"),
+        direction: Vector3 {
+            x: 0.6,
+            y: -0.8,
+            z: 0.0,
+        },
+        sigma_obs: 0.375,
+        target_range: 12.5,
+        active: true,
+    }
+}
+
+fn control_debug() -> ControlDebug {
+    ControlDebug {
+        header: Header::new(stamp(), "base_link"),
+        active: true,
+        torque_command: Vector3 {
+            x: 1e-7,
+            y: -2e-7,
+            z: 3e-7,
+        },
+        torque_damping: Vector3 {
+            x: -4e-8,
+            y: 5e-8,
+            z: -6e-8,
+        },
+        rate_feedback: Vector3 {
+            x: 0.5,
+            // Not NaN (a documented value): JSON, the way to Python, has none.
+            y: -0.75,
+            z: -1.5,
+        },
+        force_up_error: -1.25e-5,
+        bank_to_turn: false,
+        heading_command: 2.5,
+        roll_command: -0.3,
+    }
+}
+
+fn lockstep_progress() -> LockstepProgress {
+    LockstepProgress {
+        header: Header::new(stamp(), "rate_decoding"),
+        inputs: 1 << 40,
+        outputs: 12_345,
+    }
+}
+
+fn haltere_rate_cycle() -> HaltereRateCycle {
+    HaltereRateCycle {
+        header: Header::new(stamp(), "base_link"),
+        stroke_cycle: 77,
+        start: Time { sec: 3, nanosec: 0 },
+        end: Time {
+            sec: 3,
+            nanosec: 5_000_000,
+        },
+        available: Time {
+            sec: 3,
+            nanosec: 5_500_000,
+        },
+        angular_velocity: Vector3 {
+            x: 0.25,
+            y: -0.5,
+            z: 4.0,
+        },
     }
 }
 
@@ -239,13 +470,16 @@ struct Reference {
     padding: Vec<usize>,
     /// Total length from the `.msg` layout.
     size: usize,
+    /// rclpy's `deserialize_message` of our bytes equals the value rclpy
+    /// was given (None without rclpy).
+    rclpy_decodes_ours: Option<bool>,
 }
 
 /// Runs `tests/py/serialize.py` on the cases.
 fn python_serialize(cases: &[Case]) -> Vec<Reference> {
     let input: Vec<_> = cases
         .iter()
-        .map(|c| serde_json::json!({ "type": c.type_name, "value": c.json }))
+        .map(|c| serde_json::json!({ "type": c.type_name, "value": c.json, "rust": hex(&c.rust) }))
         .collect();
     let msg_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("msg");
     let script = common::py_script("serialize.py");
@@ -282,6 +516,7 @@ fn python_serialize(cases: &[Case]) -> Vec<Reference> {
                 .map(|p| p.as_u64().unwrap() as usize)
                 .collect(),
             size: r["size"].as_u64().unwrap() as usize,
+            rclpy_decodes_ours: r["rclpy_decodes_ours"].as_bool(),
         })
         .collect()
 }
@@ -297,9 +532,17 @@ fn assert_same_cdr(what: &str, ours: &[u8], theirs: &[u8], r: &Reference) -> usi
         "ours has not the .msg layout's length: {}",
         context()
     );
+    // rclpy pads a payload of a single byte (an empty structure's
+    // placeholder, a lone bool) to 4 bytes (seen: `00 55 00 00`); those
+    // trailing bytes are padding. Any other length difference is an error.
+    let trailing = if r.size == 5 && theirs.len() == 8 {
+        3
+    } else {
+        0
+    };
     assert_eq!(
         theirs.len(),
-        r.size,
+        r.size + trailing,
         "theirs has not the .msg layout's length: {}",
         context()
     );
@@ -316,7 +559,7 @@ fn assert_same_cdr(what: &str, ours: &[u8], theirs: &[u8], r: &Reference) -> usi
         "our padding is not zero: {}",
         context()
     );
-    r.padding.iter().filter(|&&i| ours[i] != theirs[i]).count()
+    r.padding.iter().filter(|&&i| ours[i] != theirs[i]).count() + trailing
 }
 
 #[test]
@@ -328,6 +571,38 @@ fn cdr_bytes_equal_rclpy_serialize_message() {
         case(twist_stamped()),
         case(Clock { clock: stamp() }),
         case(Header::new(stamp(), "x")),
+        case(Duration {
+            sec: -2,
+            nanosec: 999_999_999,
+        }),
+        case(color(1.0)),
+        case(transform_stamped("base_link", 1.0).transform),
+        case(transform_stamped("base_link", 1.0)),
+        case(CompressedImage {
+            header: Header::new(stamp(), "camera"),
+            format: "jpeg".into(),
+            data: vec![0xff, 0xd8, 0, 1, 2],
+        }),
+        case(UVCoordinate { u: 0.5, v: 0.125 }),
+        case(MeshFile {
+            filename: "a.dae".into(),
+            data: vec![7; 9],
+        }),
+        case(marker()),
+        case(Marker::default()),
+        case(marker_array()),
+        case(KeyValue {
+            key: "k".into(),
+            value: "vv".into(),
+        }),
+        case(diagnostic_status(DiagnosticStatus::WARN, "x")),
+        case(diagnostic_array()),
+        case(EmptyRequest::default()),
+        case(EmptyResponse::default()),
+        case(TriggerRequest::default()),
+        case(TriggerResponse::ok("reset to t = 0")),
+        case(SetBoolRequest { data: true }),
+        case(SetBoolResponse::failed("not paused")),
     ];
     let reference = python_serialize(&cases);
     for (c, r) in cases.iter().zip(&reference) {
@@ -349,20 +624,64 @@ fn cdr_bytes_equal_rclpy_serialize_message() {
             "{}: rclpy bytes do not decode back",
             c.type_name
         );
+        assert_eq!(
+            r.rclpy_decodes_ours,
+            Some(true),
+            "{}: rclpy's deserialize_message of our bytes differs from the value",
+            c.type_name
+        );
         eprintln!(
-            "{}: {} bytes; data bytes identical to rclpy; {} padding bytes, {} of them \
-             non-zero in rclpy's output",
+            "{}: {} bytes; data bytes identical to rclpy, which decodes ours back; {} \
+             padding bytes (rclpy's trailing ones included), {} of them differ in rclpy's output",
             c.type_name,
             c.rust.len(),
-            r.padding.len(),
+            r.padding.len() + rclpy.len() - c.rust.len(),
             padding_diffs
+        );
+    }
+}
+
+/// No PyPI wheel for tf2_msgs: rosbags' serializer (Kilted typestore) is the
+/// reference, zero padding and all.
+#[test]
+fn tf_message_equals_rosbags() {
+    let cases = vec![
+        case(TFMessage::single(transform_stamped("base_link", 1.0))),
+        case(TFMessage {
+            transforms: vec![
+                transform_stamped("base_link", 0.5),
+                transform_stamped("haltere_left", -1.0),
+            ],
+        }),
+        case(TFMessage::default()),
+    ];
+    let reference = python_serialize(&cases);
+    for (c, r) in cases.iter().zip(&reference) {
+        assert!(
+            r.rclpy.is_none(),
+            "a tf2_msgs wheel appeared: compare with it"
+        );
+        let what = format!("{}: ros2-client (ours) vs rosbags", c.type_name);
+        assert_same_cdr(&what, &c.rust, &r.rosbags, r);
+        assert_eq!(hex(&c.rust), hex(&r.rosbags), "{what}");
+        assert!(
+            (c.decodes_back)(&r.rosbags),
+            "{}: rosbags bytes do not decode back",
+            c.type_name
         );
     }
 }
 
 #[test]
 fn own_messages_match_the_msg_files() {
-    let cases = vec![case(afferents()), case(haltere_state())];
+    let cases = vec![
+        case(afferents()),
+        case(haltere_state()),
+        case(nav_command()),
+        case(control_debug()),
+        case(lockstep_progress()),
+        case(haltere_rate_cycle()),
+    ];
     let reference = python_serialize(&cases);
     for (c, r) in cases.iter().zip(&reference) {
         assert!(r.rclpy.is_none());
