@@ -37,7 +37,7 @@ while [[ $# -gt 0 ]]; do
 done
 
 cd "$root"
-cargo build --release --quiet -p haltere_sensing -p rate_decoding
+cargo build --release --quiet -p haltere_sensing_node -p rate_decoding_node
 bin="${CARGO_TARGET_DIR:-$root/target}/release"
 # shellcheck source=scripts/ros_env.sh
 source scripts/ros_env.sh

@@ -6,9 +6,9 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 scripts/setup_python.sh
 # The system tests start the node binaries, the `haltere` CLI and the msgs
-# example as separate processes, building them on demand with exactly these
-# commands (a no-op when up to date). Building them here first keeps minutes
-# of compilation out of the tests' discovery and matching windows.
+# example as separate processes. They never build them (a test that runs
+# `cargo build` is slow and fragile); they take them from the target profile
+# directory and fail, naming these commands, when one is missing.
 cargo build --quiet --profile test -p haltere_sensing_node -p rate_decoding_node --bins
 cargo build --quiet --profile test -p haltere_cli --bin haltere
 cargo build --quiet --profile test -p haltere_msgs --example imu_talker

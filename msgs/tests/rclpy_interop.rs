@@ -18,11 +18,10 @@ const DOMAIN_ID: &str = "61";
 const TOPIC: &str = "/haltere_msgs_test/imu";
 const COUNT: &str = "50";
 
-/// The example binary, as `cargo test` builds it beside the test binaries
-/// (`<target>/debug/examples/`). `cargo build --profile test` of the same
-/// example is a no-op when `cargo test` has just built it, and rebuilds it
-/// when only this test was selected (`--test rclpy_interop`, which builds no
-/// example) or the source changed.
+/// The example binary, as `cargo test -p haltere_msgs` builds it beside the
+/// test binaries (`<target>/debug/examples/`). This test does not build it:
+/// with `--test rclpy_interop` alone cargo builds no example, so it must be
+/// built first (`scripts/test.sh` does).
 fn talker_exe() -> PathBuf {
     let profile_dir = std::env::current_exe()
         .unwrap()
@@ -30,28 +29,12 @@ fn talker_exe() -> PathBuf {
         .and_then(|p| p.parent())
         .unwrap()
         .to_path_buf();
-    let target_dir = profile_dir.parent().unwrap();
     let exe = profile_dir.join("examples").join("imu_talker");
-    if profile_dir.file_name().is_some_and(|n| n == "debug") || !exe.exists() {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args([
-                "build",
-                "--quiet",
-                "-p",
-                "haltere_msgs",
-                "--example",
-                "imu_talker",
-            ])
-            .args(["--profile", "test", "--target-dir"])
-            .arg(target_dir)
-            .status()
-            .expect("run cargo build --example imu_talker");
-        assert!(status.success(), "cargo build --example imu_talker failed");
-    }
     assert!(
         exe.exists(),
-        "{} not found after building it",
+        "{} not found: this test uses the prebuilt example.\n\
+         Build it first with:  cargo build --profile test -p haltere_msgs --example imu_talker\n\
+         (scripts/test.sh builds it, then runs the tests)",
         exe.display()
     );
     exe

@@ -55,33 +55,54 @@ pub fn python(timeout_s: u32, script: &str, args: &[&str], domain: u16) -> Comma
     cmd
 }
 
-/// Builds the node binaries (a no-op when up to date) and returns the
-/// directory that holds them.
+/// The target profile directory these tests run from (`target/debug` under
+/// `cargo test`): the parent of the test executable's `deps/`.
+pub fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable's path");
+    exe.parent()
+        .and_then(|deps| deps.parent())
+        .expect("the test executable sits in <target>/<profile>/deps/")
+        .to_path_buf()
+}
+
+/// The `cargo build` profile option that writes into [`profile_dir`]
+/// (`cargo test` and `--profile test` share `debug/`).
+fn profile_option() -> String {
+    match profile_dir().file_name().and_then(|n| n.to_str()) {
+        None | Some("debug") => "--profile test".to_owned(),
+        Some("release") => "--release".to_owned(),
+        Some(custom) => format!("--profile {custom}"),
+    }
+}
+
+/// `<profile dir>/<name>`, a binary of another package of the workspace,
+/// built beforehand (these tests never run `cargo build` themselves).
+/// Panics when it is missing, naming `cargo build <build_args>` and
+/// `scripts/test.sh`, which builds every such binary first.
+pub fn prebuilt(name: &str, build_args: &str) -> PathBuf {
+    let path = profile_dir().join(name);
+    assert!(
+        path.is_file(),
+        "{} not found: the system tests use prebuilt binaries.\n\
+         Build them first with:  cargo build {} {build_args}\n\
+         (scripts/test.sh builds every binary the tests need, then runs them)",
+        path.display(),
+        profile_option(),
+    );
+    path
+}
+
+/// The directory that holds the node binaries `haltere_sensing` and
+/// `rate_decoding` (packages `haltere_sensing_node`, `rate_decoding_node`);
+/// panics with the command that builds them when either is missing. They
+/// are not rebuilt here: after editing a node, build it again (or run
+/// `scripts/test.sh`).
 pub fn node_bin_dir() -> PathBuf {
-    static ONCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        let exe = std::env::current_exe().unwrap();
-        let profile_dir = exe.parent().and_then(|p| p.parent()).unwrap().to_path_buf();
-        let target_dir = profile_dir.parent().unwrap().to_path_buf();
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args([
-                "build",
-                "--quiet",
-                "-p",
-                "haltere_sensing_node",
-                "-p",
-                "rate_decoding_node",
-                "--bins",
-            ])
-            .args(["--profile", "test", "--target-dir"])
-            .arg(&target_dir)
-            .status()
-            .expect("run cargo build for the node binaries");
-        assert!(status.success(), "building the node binaries failed");
-        profile_dir
-    })
-    .clone()
+    const BUILD: &str = "-p haltere_sensing_node -p rate_decoding_node --bins";
+    for name in ["haltere_sensing", "rate_decoding"] {
+        prebuilt(name, BUILD);
+    }
+    profile_dir()
 }
 
 /// The two gyro nodes, running on one domain; SIGINT and reaped on drop.

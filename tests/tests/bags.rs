@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use haltere_system_tests::{embedded_gyro, node_bin_dir, python, repo_root, venv_python, Graph};
+use haltere_system_tests::{embedded_gyro, prebuilt, python, venv_python, Graph};
 use serde_json::Value;
 
 fn tmp(name: &str) -> PathBuf {
@@ -18,23 +18,9 @@ fn tmp(name: &str) -> PathBuf {
     p
 }
 
-/// The `haltere` binary, built next to the node binaries.
+/// The `haltere` binary, prebuilt next to the node binaries.
 fn haltere() -> PathBuf {
-    static ONCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        let dir = node_bin_dir();
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--quiet", "-p", "haltere_cli", "--bin", "haltere"])
-            .args(["--profile", "test", "--target-dir"])
-            .arg(dir.parent().unwrap())
-            .current_dir(repo_root())
-            .status()
-            .expect("run cargo build for haltere");
-        assert!(status.success(), "building haltere failed");
-        dir.join("haltere")
-    })
-    .clone()
+    prebuilt("haltere", "-p haltere_cli --bin haltere")
 }
 
 fn start_recorder(dir: &Path, domain: u16) -> Child {
