@@ -17,6 +17,7 @@
 
 pub mod arena;
 pub mod navigation;
+pub mod stage;
 
 pub use arena::{
     Arena, ArenaEvent, Cylinder, GeneratorParams, Point2, Scenario, ScenarioError, Target,

@@ -251,6 +251,11 @@ impl AttitudeController {
         &self.params
     }
 
+    /// The current heading command ψ_d, rad (NED azimuth).
+    pub fn heading_command(&self) -> f64 {
+        self.heading_cmd
+    }
+
     /// One control step.
     ///
     /// * `time_s`: simulation time (for the hold timer), s;

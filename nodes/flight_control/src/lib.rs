@@ -21,6 +21,7 @@ pub mod allocation;
 pub mod attitude;
 pub mod feedback;
 pub mod stability;
+pub mod stage;
 
 pub use allocation::{AllocationMode, WingCommand, WingGeometry};
 pub use attitude::{

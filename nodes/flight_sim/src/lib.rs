@@ -13,12 +13,13 @@
 //! control library stays free of the sensing pipeline and the plant stepping.
 
 pub mod campaign;
+pub mod record;
 pub mod runner;
 pub mod sensing;
 pub mod summary;
 
 pub use runner::{
-    fly, fly_with_calibration, FeedbackMode, Flight, HaltereCalibration, Outcome, Sample,
-    SimConfig, SimError,
+    fly, fly_with_calibration, ClosedLoop, CycleSample, FeedbackMode, Flight, HaltereCalibration,
+    LoopParams, Outcome, Sample, SimConfig, SimError,
 };
 pub use summary::{compare_saccades, Saccade, SaccadeComparison, SaccadeDetector, Summary};

@@ -1,46 +1,49 @@
-//! The embedded closed-loop runner: plant (5-1)–(5-4) + halteres + decoder +
-//! behaviour (§5.2.1) + control (§5.2.3) + allocation (§5.3.2) in one
-//! process, deterministic for a given scenario and configuration.
+//! The embedded closed-loop runner: the five stages of the node graph —
+//! plant with arena judgement (`fly_plant::stage`), haltere sensing
+//! (`haltere_sensing::stage`), rate decoding (`rate_decoding::stage`),
+//! behaviour (`behaviour::stage`) and control with allocation
+//! (`flight_control::stage`) — called in one process with the messages the
+//! nodes exchange over DDS. Deterministic for a given scenario and
+//! configuration, and the same as the graph in lockstep.
 //!
 //! # Time stepping
-//! The halteres and the decoder run at `haltere.dt` (5e-5 s, §4.2.3). The
-//! plant, the brain and the controller run every `plant_substeps` haltere
-//! steps (default 5, i.e. 2.5e-4 s: 27 plant steps per stroke cycle at 150 Hz
-//! and 800 per attitude-loop period at 5 Hz). Over each plant step the
-//! command is held; the body rates the halteres see at the start, middle and
-//! end of every haltere step are the cubic Hermite interpolant of the plant's
-//! `(ω, ω̇)` at the two ends of the plant step (error O(dt⁴) like the RK4
-//! underneath). `plant_substeps = 1` runs everything at 5e-5 s.
+//! The halteres and the decoder run at `haltere.dt` (5e-5 s, §4.2.3); the
+//! plant at `plant_substeps` haltere steps (default 5: 2.5e-4 s); the loop
+//! exchanges Imu, odometry, commands and the wrench every
+//! `exchange_substeps` plant steps (default 4: 1 kHz), the wrench held in
+//! between. The halteres see the true body rates as the straight line
+//! between consecutive Imu samples (`haltere_sensing::streaming`), as they
+//! would on any Imu source.
 //!
-//! # Order within one plant step `[t, t + Δ]`
-//! brain → controller (with the rate estimate available at t) → allocation →
-//! plant → halteres and decoder over `[t, t + Δ]` → arena check at `t + Δ`.
+//! # Order within one exchange step `[t_k, t_k+1]`
+//! plant outputs at t_k → halteres and decoder up to t_k → behaviour →
+//! controller (with the rate estimate available at t_k) → allocation →
+//! plant over `[t_k, t_k+1]`, with the arena judged at every plant step.
 //!
 //! # Ends of a run
-//! reaching the target, a collision, leaving the arena (ground included,
-//! below a 5 mm tolerance), the scenario's duration, or divergence: a plant
-//! step that becomes non-finite or a body rate above `divergence_rate_factor
-//! × ω_max`. A diverging run stops with `diverged = true` and the time; it
-//! never panics.
+//! See `fly_plant::stage`: target, collision, leaving the arena, the
+//! scenario's duration, or divergence (reported, never a panic).
 
-use behaviour::{Arena, ArenaEvent, BehaviourParams, Brain, Scenario};
-use flight_control::allocation::{allocate, AllocationMode, WingGeometry};
-use flight_control::{
-    AttitudeController, ControlParams, NoFeedback, RateEstimate, RateFeedback, SaccadeParams,
-    TruthFeedback, TurnMode,
-};
-use fly_plant::{
-    AttitudeLoopDesign, FlyPlant, Integrator, PlantParams, RigidBodyState, Species, Wrench,
-    STANDARD_GRAVITY,
-};
-use haltere_frames::BodyFrd;
+use behaviour::stage::{BehaviourStage, BehaviourStageParams};
+use behaviour::{BehaviourParams, Scenario};
+use flight_control::allocation::{AllocationMode, WingGeometry};
+use flight_control::stage::{ControlStage, ControlStageParams};
+use flight_control::SaccadeParams;
+pub use fly_plant::stage::Outcome;
+use fly_plant::stage::{PlantStage, PlantStageParams};
+use fly_plant::{AttitudeLoopDesign, Integrator, Species};
+pub use haltere_frames::FieldError as SimError;
+use haltere_msgs::Imu;
 use haltere_sensing::campaniform::CampaniformParams;
-use haltere_sensing::{BodyRates, HaltereParams};
-use nalgebra::{UnitQuaternion, Vector3};
+use haltere_sensing::stage::{SensingParams, SensingStage};
+use haltere_sensing::streaming::StreamParams;
+use haltere_sensing::HaltereParams;
+use rate_decoding::stage::{DecodingParams, DecodingStage};
 use rate_decoding::{calibrate, Calibration, CalibrationSpec, DecoderKind};
 use serde::{Deserialize, Serialize};
 
-use crate::sensing::{chapter5_campaniform_params, chapter5_haltere_params, HaltereFeedback};
+use crate::record::FlightRecorder;
+use crate::sensing::{chapter5_campaniform_params, chapter5_haltere_params};
 
 /// Where the controller's rate damping comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -91,8 +94,11 @@ pub struct SimConfig {
     pub allocation: AllocationMode,
     pub wing: WingGeometry,
     pub haltere: HaltereParams,
-    /// Haltere steps per plant/control step (≥ 1).
+    /// Haltere steps per plant step (≥ 1; default 5: 2.5e-4 s).
     pub plant_substeps: u32,
+    /// Plant steps per exchange of Imu, odometry, command and wrench (≥ 1;
+    /// default 4: the loop runs at 1 kHz, as over DDS).
+    pub exchange_substeps: u32,
     pub integrator: Integrator,
     /// Sampling interval of the recorded trajectory, s.
     pub record_interval_s: f64,
@@ -118,27 +124,11 @@ impl Default for SimConfig {
             wing: WingGeometry::default(),
             haltere: chapter5_haltere_params(),
             plant_substeps: 5,
+            exchange_substeps: 4,
             integrator: Integrator::Abm4,
             record_interval_s: 1e-3,
             monitor_halteres: true,
             divergence_rate_factor: 20.0,
-        }
-    }
-}
-
-/// A configuration or scenario the runner refuses; `field` names it.
-#[derive(Debug, thiserror::Error)]
-#[error("{field}: {reason}")]
-pub struct SimError {
-    pub field: String,
-    pub reason: String,
-}
-
-impl SimError {
-    fn new(field: impl Into<String>, reason: impl std::fmt::Display) -> Self {
-        Self {
-            field: field.into(),
-            reason: reason.to_string(),
         }
     }
 }
@@ -158,18 +148,8 @@ impl HaltereCalibration {
             &cfg.calibration,
         )
         .map(HaltereCalibration)
-        .map_err(|e| SimError::new(format!("haltere.{}", e.field), e.reason))
+        .map_err(|e| e.within("haltere"))
     }
-}
-
-fn haltere_source(
-    cfg: &SimConfig,
-    cal: &HaltereCalibration,
-) -> Result<Box<dyn RateFeedback>, SimError> {
-    Ok(Box::new(
-        HaltereFeedback::new(&cfg.haltere, &cfg.campaniform, &cal.0)
-            .map_err(|e| SimError::new(format!("haltere.{}", e.field), e.reason))?,
-    ))
 }
 
 /// One recorded sample (every `record_interval_s`).
@@ -222,89 +202,6 @@ pub struct CycleSample {
     pub truth_mean_rad_s: [f64; 3],
 }
 
-/// Running integral of the true rate at haltere steps, for cycle means.
-struct TruthIntegral {
-    ring: std::collections::VecDeque<(f64, Vector3<f64>)>,
-    total: Vector3<f64>,
-    last_end: f64,
-}
-
-impl TruthIntegral {
-    fn new() -> Self {
-        let mut ring = std::collections::VecDeque::with_capacity(1024);
-        ring.push_back((0.0, Vector3::zeros()));
-        Self {
-            ring,
-            total: Vector3::zeros(),
-            last_end: f64::NEG_INFINITY,
-        }
-    }
-    /// Adds one step `[t0, t1]` with the trapezoid of the rates at its ends.
-    fn push(&mut self, t1: f64, dt: f64, w0: &Vector3<f64>, w1: &Vector3<f64>) {
-        self.total += (w0 + w1) * (0.5 * dt);
-        if self.ring.len() == 1024 {
-            self.ring.pop_front();
-        }
-        self.ring.push_back((t1, self.total));
-    }
-    fn at(&self, t: f64) -> Option<Vector3<f64>> {
-        let i = self.ring.iter().position(|(ti, _)| *ti >= t)?;
-        if i == 0 {
-            return (self.ring[0].0 <= t).then_some(self.ring[0].1);
-        }
-        let (ta, ia) = self.ring[i - 1];
-        let (tb, ib) = self.ring[i];
-        let s = if tb > ta { (t - ta) / (tb - ta) } else { 1.0 };
-        Some(ia + (ib - ia) * s)
-    }
-    /// The cycle sample of a new estimate, once per cycle. The decoder can
-    /// close a cycle on a step that ends up to half a step before the
-    /// closing bottom `b`; the sample then waits for the next step, when the
-    /// integral reaches `b`.
-    fn observe(&mut self, e: &RateEstimate) -> Option<CycleSample> {
-        let [a, b] = e.span_s;
-        if !(b.is_finite() && b > self.last_end && b > a) {
-            return None;
-        }
-        let latest = self.ring.back().map_or(f64::NEG_INFINITY, |r| r.0);
-        if b > latest {
-            return None;
-        }
-        self.last_end = b;
-        let mean = (self.at(b)? - self.at(a)?) / (b - a);
-        Some(CycleSample {
-            t_end_s: b,
-            estimate_rad_s: e.body.into(),
-            truth_mean_rad_s: mean.into(),
-        })
-    }
-}
-
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    ReachedTarget,
-    Collided { obstacle: usize },
-    LeftArena { face: String },
-    TimedOut,
-    NeverActivated,
-    Diverged { reason: String },
-}
-
-impl Outcome {
-    pub fn label(&self) -> &'static str {
-        match self {
-            Outcome::ReachedTarget => "reached_target",
-            Outcome::Collided { .. } => "collided",
-            Outcome::LeftArena { .. } => "left_arena",
-            Outcome::TimedOut => "timed_out",
-            Outcome::NeverActivated => "never_activated",
-            Outcome::Diverged { .. } => "diverged",
-        }
-    }
-}
-
 /// The full result of one flight.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Flight {
@@ -318,6 +215,65 @@ pub struct Flight {
     pub cycles: Vec<CycleSample>,
 }
 
+/// The parameters of the five stages for one configuration: what the
+/// embedded run uses and what `haltere fly --graph` gives the nodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopParams {
+    pub plant: PlantStageParams,
+    pub sensing: SensingParams,
+    pub decoding: DecodingParams,
+    pub behaviour: BehaviourStageParams,
+    pub control: ControlStageParams,
+    pub feedback: FeedbackMode,
+}
+
+impl LoopParams {
+    pub fn from_config(cfg: &SimConfig) -> Result<Self, SimError> {
+        validate(cfg)?;
+        let step_s = cfg.haltere.dt * f64::from(cfg.plant_substeps);
+        Ok(Self {
+            plant: PlantStageParams {
+                species: cfg.species.clone(),
+                design: cfg.design,
+                integrator: cfg.integrator,
+                step_s,
+                exchange_substeps: cfg.exchange_substeps,
+                muscle_time_constant_s: 1.0 / cfg.haltere.beat_freq_hz,
+                divergence_rate_factor: cfg.divergence_rate_factor,
+                ..PlantStageParams::default()
+            },
+            sensing: SensingParams {
+                haltere: cfg.haltere,
+                campaniform: cfg.campaniform.clone(),
+                stream: StreamParams::default(),
+                include_deflection: cfg.decoder != DecoderKind::Campaniform,
+                ..SensingParams::default()
+            },
+            decoding: DecodingParams {
+                haltere: cfg.haltere,
+                campaniform: cfg.campaniform.clone(),
+                decoder: cfg.decoder,
+                ..DecodingParams::default()
+            },
+            behaviour: BehaviourStageParams {
+                behaviour: cfg.behaviour,
+                ..BehaviourStageParams::default()
+            },
+            control: ControlStageParams {
+                species: cfg.species.clone(),
+                design: cfg.design,
+                saccade: cfg.saccade,
+                allocation: cfg.allocation,
+                wing: cfg.wing,
+                rate_feedback: cfg.feedback != FeedbackMode::None,
+                haltere_setback_alpha: cfg.haltere.setback_alpha,
+                ..ControlStageParams::default()
+            },
+            feedback: cfg.feedback,
+        })
+    }
+}
+
 /// Runs one flight. Refuses an invalid scenario or configuration with the
 /// offending field; never panics on divergence.
 pub fn fly(scenario: &Scenario, cfg: &SimConfig) -> Result<Flight, SimError> {
@@ -325,19 +281,19 @@ pub fn fly(scenario: &Scenario, cfg: &SimConfig) -> Result<Flight, SimError> {
     fly_with_calibration(scenario, cfg, &cal)
 }
 
-fn validate(scenario: &Scenario, cfg: &SimConfig) -> Result<(), SimError> {
-    scenario
-        .validate()
-        .map_err(|e| SimError::new(e.field().unwrap_or("scenario").to_owned(), e))?;
+fn validate(cfg: &SimConfig) -> Result<(), SimError> {
     cfg.species
         .validate()
-        .map_err(|e| SimError::new("species", e))?;
+        .map_err(|e| SimError::new("species", e.to_string()))?;
     cfg.behaviour
         .validate()
-        .map_err(|e| SimError::new(format!("behaviour.{}", e.field), e.reason))?;
+        .map_err(|e| e.within("behaviour"))?;
     cfg.wing.validate().map_err(|e| SimError::new("wing", e))?;
     if cfg.plant_substeps == 0 {
         return Err(SimError::new("plant_substeps", "must be at least 1"));
+    }
+    if cfg.exchange_substeps == 0 {
+        return Err(SimError::new("exchange_substeps", "must be at least 1"));
     }
     if !(cfg.record_interval_s.is_finite() && cfg.record_interval_s > 0.0) {
         return Err(SimError::new("record_interval_s", "must be finite and > 0"));
@@ -348,29 +304,107 @@ fn validate(scenario: &Scenario, cfg: &SimConfig) -> Result<(), SimError> {
             "must be finite and > 1",
         ));
     }
-    cfg.haltere
-        .validate()
-        .map_err(|e| SimError::new(format!("haltere.{}", e.field), e.reason))?;
+    cfg.haltere.validate().map_err(|e| e.within("haltere"))?;
+    let ns = cfg.haltere.dt * 1e9;
+    if (ns - ns.round()).abs() > 1e-6 {
+        return Err(SimError::new(
+            "haltere.dt",
+            "must be a whole number of nanoseconds (stamps are integer ns)",
+        ));
+    }
     Ok(())
 }
 
-/// Cubic Hermite interpolation of `(ω, ω̇)` between the two ends of a plant
-/// step of length `h`, at fraction `s`.
-#[inline]
-fn hermite_rates(s: f64, h: f64, a: &BodyRates, b: &BodyRates) -> BodyRates {
-    let (s2, s3) = (s * s, s * s * s);
-    let w = a.w * (2.0 * s3 - 3.0 * s2 + 1.0)
-        + a.w_dot * (h * (s3 - 2.0 * s2 + s))
-        + b.w * (-2.0 * s3 + 3.0 * s2)
-        + b.w_dot * (h * (s3 - s2));
-    let w_dot = (a.w - b.w) * ((6.0 * s2 - 6.0 * s) / h)
-        + a.w_dot * (3.0 * s2 - 4.0 * s + 1.0)
-        + b.w_dot * (3.0 * s2 - 2.0 * s);
-    BodyRates { w, w_dot }
+/// The five stages, wired as the node graph wires them.
+pub struct ClosedLoop {
+    pub plant: PlantStage,
+    /// Haltere sensing and decoding (`None` when they neither feed back nor
+    /// monitor).
+    pub halteres: Option<(SensingStage, DecodingStage)>,
+    pub behaviour: BehaviourStage,
+    pub control: ControlStage,
+    pub feedback: FeedbackMode,
 }
 
-fn nan3() -> [f64; 3] {
-    [f64::NAN; 3]
+impl ClosedLoop {
+    pub fn new(
+        p: &LoopParams,
+        scenario: &Scenario,
+        cal: &Calibration,
+        halteres: bool,
+    ) -> Result<Self, SimError> {
+        let halteres = if halteres || p.feedback == FeedbackMode::Haltere {
+            Some((
+                SensingStage::new(p.sensing.clone()).map_err(|e| e.within("sensing"))?,
+                DecodingStage::new(p.decoding.clone(), cal.clone())
+                    .map_err(|e| e.within("decoding"))?,
+            ))
+        } else {
+            None
+        };
+        Ok(Self {
+            plant: PlantStage::new(p.plant.clone(), scenario.clone())?,
+            halteres,
+            behaviour: BehaviourStage::new(p.behaviour, scenario.clone())?,
+            control: ControlStage::new(p.control.clone()).map_err(|e| e.within("control"))?,
+            feedback: p.feedback,
+        })
+    }
+
+    /// The halteres and the decoder up to `imu`; the rate feedback they give.
+    fn sense(&mut self, imu: &Imu, rec: &mut FlightRecorder) -> Result<(), String> {
+        rec.truth(imu);
+        if let Some((sensing, decoding)) = self.halteres.as_mut() {
+            let out = sensing.push(imu).map_err(|e| format!("sensing: {e}"))?;
+            for side in out.afferents.into_iter().flatten() {
+                let decoded = decoding.push(side).map_err(|e| format!("decoding: {e}"))?;
+                for c in decoded.cycles {
+                    rec.haltere_cycle(&c.cycle);
+                    if self.feedback == FeedbackMode::Haltere {
+                        self.control.set_rate(&c.imu).map_err(|e| e.to_string())?;
+                    }
+                }
+            }
+        }
+        if self.feedback == FeedbackMode::Truth {
+            self.control.set_rate(imu).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// One exchange step; `Some(outcome)` once the flight has ended.
+    fn step(&mut self, rec: &mut FlightRecorder) -> Result<Option<Outcome>, String> {
+        let odom = self.plant.odometry();
+        rec.odometry(&odom);
+        rec.status(&self.plant.status());
+        self.sense(&self.plant.imu(), rec)?;
+        let (twist, nav) = self.behaviour.step(&odom).map_err(|e| e.to_string())?;
+        rec.nav_command(&nav);
+        self.control
+            .set_odometry(&odom)
+            .map_err(|e| e.to_string())?;
+        self.control
+            .set_nav_command(&nav)
+            .map_err(|e| e.to_string())?;
+        self.control
+            .set_twist(&twist, odom.header.stamp.as_nanos())
+            .map_err(|e| e.to_string())?;
+        let (wrench, debug) = self.control.step().map_err(|e| e.to_string())?;
+        rec.control(&debug);
+        let end = self
+            .plant
+            .step(&wrench)
+            .map_err(|e| e.to_string())?
+            .cloned();
+        if end.is_some() {
+            // The final state, as the plant node publishes it; the halteres
+            // still sense it (their last cycle may close on it).
+            rec.odometry(&self.plant.odometry());
+            rec.status(&self.plant.status());
+            self.sense(&self.plant.imu(), rec)?;
+        }
+        Ok(end)
+    }
 }
 
 /// Runs one flight with precomputed haltere calibration constants.
@@ -379,234 +413,24 @@ pub fn fly_with_calibration(
     cfg: &SimConfig,
     cal: &HaltereCalibration,
 ) -> Result<Flight, SimError> {
-    validate(scenario, cfg)?;
-    let derived = cfg
-        .species
-        .derive(&cfg.design)
-        .map_err(|e| SimError::new("design", e))?;
-    let mut plant_params = PlantParams::from_species(&cfg.species, &derived);
-    plant_params.integrator = cfg.integrator;
-    plant_params.muscle.time_constant_s = 1.0 / cfg.haltere.beat_freq_hz;
-    let mut control = ControlParams::from_derived(&cfg.species, &derived);
-    control.saccade = cfg.saccade;
-    let heading0 = scenario.start_heading_deg.to_radians();
-    let mut controller = AttitudeController::new(control, heading0)
-        .map_err(|e| SimError::new(format!("control.{}", e.field), e.reason))?;
-    let mut brain = Brain::new(cfg.behaviour)
-        .map_err(|e| SimError::new(format!("behaviour.{}", e.field), e.reason))?;
-    let alpha = cfg.haltere.setback_alpha;
-    let mut feedback: Box<dyn RateFeedback> = match cfg.feedback {
-        FeedbackMode::Haltere => haltere_source(cfg, cal)?,
-        FeedbackMode::Truth => Box::new(TruthFeedback::new(alpha)),
-        FeedbackMode::None => Box::new(NoFeedback),
-    };
-    let mut monitor: Option<Box<dyn RateFeedback>> =
-        if cfg.monitor_halteres && cfg.feedback != FeedbackMode::Haltere {
-            Some(haltere_source(cfg, cal)?)
-        } else {
-            None
-        };
-    let weight = cfg.species.mass_kg * STANDARD_GRAVITY;
-    let start = RigidBodyState {
-        attitude: UnitQuaternion::from_euler_angles(0.0, 0.0, heading0),
-        ..RigidBodyState::at_rest(scenario.start_ned())
-    };
-    // On the ground the legs carry the weight: start with the wings already
-    // supporting it so that the muscle lag does not drop the fly through the floor.
-    let support = Wrench::new(BodyFrd::new(0.0, 0.0, -weight), BodyFrd::zeros());
-    let mut plant = FlyPlant::new(plant_params, start).map_err(|e| SimError::new("plant", e))?;
-    plant
-        .reset(start, support, 0.0)
-        .map_err(|e| SimError::new("plant", e))?;
-
-    let dt_h = cfg.haltere.dt;
-    let n_sub = cfg.plant_substeps;
-    let dt_p = dt_h * f64::from(n_sub);
-    let steps = (scenario.duration_s / dt_p).ceil() as u64;
-    let record_every = ((cfg.record_interval_s / dt_p).round() as u64).max(1);
-    let rate_limit = cfg.divergence_rate_factor * cfg.species.max_angular_velocity_rad_s;
-    let kd = derived.rate_gain_n_m_per_rad_s;
-    let mut samples = Vec::with_capacity((steps / record_every + 2) as usize);
-
-    let mut state = plant.state();
-    let mut rates = BodyRates::constant(state.body_rates_rad_s);
-    let mut estimate: Option<RateEstimate> = None;
-    let mut haltere_est: Option<RateEstimate> = None;
-    let mut drag_torque = BodyFrd::zeros();
-    let mut outcome = Outcome::TimedOut;
-    let mut t = 0.0;
-    let mut took_off = false;
-    let mut integral = TruthIntegral::new();
-    let mut cycles = Vec::new();
-    for step in 0..steps {
-        t = step as f64 * dt_p;
-        let vel_ned = state.velocity_ned_m_s();
-        let nav = brain.step(scenario, &state.position_ned_m, &vel_ned);
-        let active = nav.active;
-        took_off |= active;
-        let (out, applied, fz_err) = if active {
-            let est_body = estimate.map(|e| e.body);
-            let out = controller.step(
-                t,
-                &state.attitude,
-                est_body.as_ref(),
-                &nav.direction,
-                nav.sigma_obs_sum,
-            );
-            let (_, applied) = allocate(
-                cfg.allocation,
-                &cfg.wing,
-                &kd,
-                &out.wrench,
-                &out.torque_d_n_m,
-                estimate.as_ref(),
-            );
-            let fz_err = applied.force_body_n.z - out.wrench.force_body_n.z;
-            (Some(out), applied, fz_err)
-        } else {
-            (None, support, 0.0)
-        };
-        if step % record_every == 0 {
-            let (clearance, _) = scenario.clearance(&state.position_ned_m);
-            let (r, p, y) = state.attitude.euler_angles();
-            samples.push(Sample {
-                t,
-                pos_ned_m: state.position_ned_m.into(),
-                vel_ned_m_s: vel_ned.into(),
-                euler_rad: [r, p, y],
-                rate_true_rad_s: state.body_rates_rad_s.into(),
-                rate_feedback_rad_s: estimate.map_or(nan3(), |e| e.body.into()),
-                rate_haltere_rad_s: haltere_est.map_or(nan3(), |e| e.body.into()),
-                torque_cmd_n_m: out.map_or([0.0; 3], |o| o.wrench.torque_body_n_m.into()),
-                torque_damping_n_m: out.map_or([0.0; 3], |o| o.torque_d_n_m.into()),
-                torque_drag_n_m: drag_torque.into(),
-                force_z_error_n: fz_err,
-                bank_to_turn: out.is_some_and(|o| o.mode == TurnMode::BankToTurn),
-                heading_cmd_rad: out.map_or(heading0, |o| o.heading_cmd_rad),
-                roll_cmd_rad: out.map_or(0.0, |o| o.roll_cmd_rad),
-                sigma_obs: nav.sigma_obs_sum,
-                target_range_m: nav.target_range_m,
-                clearance_m: clearance,
-            });
-        }
-        // Plant (only once airborne; on the ground the fly sits still).
-        let next_rates = if active {
-            match plant.step(&applied, dt_p) {
-                Ok(o) => {
-                    state = o.state;
-                    drag_torque = o.drag_torque_body_n_m;
-                    BodyRates {
-                        w: o.state.body_rates_rad_s,
-                        w_dot: o.angular_acceleration_body_rad_s2,
-                    }
-                }
-                Err(e) => {
-                    outcome = Outcome::Diverged {
-                        reason: e.to_string(),
-                    };
-                    t += dt_p;
-                    break;
-                }
+    let p = LoopParams::from_config(cfg)?;
+    let mut lp = ClosedLoop::new(&p, scenario, &cal.0, cfg.monitor_halteres)?;
+    let period_ns = p.plant.exchange_period_ns();
+    let period_s = period_ns as f64 * 1e-9;
+    let record_every = ((cfg.record_interval_s / period_s).round() as u64).max(1);
+    let mut rec = FlightRecorder::new(scenario.clone(), period_ns, record_every);
+    loop {
+        match lp.step(&mut rec) {
+            Ok(None) => {}
+            Ok(Some(_)) => break,
+            Err(reason) => {
+                // A stage refused what another produced: report, never panic.
+                let mut status = lp.plant.status();
+                status.outcome = Some(Outcome::Diverged { reason });
+                rec.status(&status);
+                break;
             }
-        } else {
-            rates
-        };
-        // Halteres and decoder over the same interval.
-        for k in 0..n_sub {
-            let s0 = f64::from(k) / f64::from(n_sub);
-            let s1 = f64::from(k + 1) / f64::from(n_sub);
-            let sm = 0.5 * (s0 + s1);
-            let r3 = [
-                hermite_rates(s0, dt_p, &rates, &next_rates),
-                hermite_rates(sm, dt_p, &rates, &next_rates),
-                hermite_rates(s1, dt_p, &rates, &next_rates),
-            ];
-            estimate = feedback.step(&r3);
-            if let Some(m) = monitor.as_mut() {
-                haltere_est = m.step(&r3);
-            }
-            let th = t + s1 * dt_p;
-            integral.push(th, dt_h, &r3[0].w, &r3[2].w);
-            let h = if cfg.feedback == FeedbackMode::Haltere {
-                estimate
-            } else {
-                haltere_est
-            };
-            if let Some(c) = h.as_ref().and_then(|e| integral.observe(e)) {
-                cycles.push(c);
-            }
-        }
-        if cfg.feedback == FeedbackMode::Haltere {
-            haltere_est = estimate;
-        }
-        rates = next_rates;
-        let w = state.body_rates_rad_s.norm();
-        if w.is_nan() || w > rate_limit {
-            outcome = Outcome::Diverged {
-                reason: format!(
-                    "body rate {w:.3e} rad/s exceeds {} × ω_max = {rate_limit:.1} rad/s",
-                    cfg.divergence_rate_factor
-                ),
-            };
-            t += dt_p;
-            break;
-        }
-        if active {
-            let p = state.position_ned_m;
-            let below = Arena::altitude(&p) < 0.0 && Arena::altitude(&p) >= -5e-3;
-            let probe = if below {
-                Vector3::new(p.x, p.y, 0.0)
-            } else {
-                p
-            };
-            match scenario.check(&probe) {
-                ArenaEvent::Clear => {}
-                ArenaEvent::ReachedTarget => {
-                    outcome = Outcome::ReachedTarget;
-                    t += dt_p;
-                    break;
-                }
-                ArenaEvent::Collided { index } => {
-                    outcome = Outcome::Collided { obstacle: index };
-                    t += dt_p;
-                    break;
-                }
-                ArenaEvent::LeftArena => {
-                    outcome = Outcome::LeftArena {
-                        face: scenario.arena.exit_face(&p).to_owned(),
-                    };
-                    t += dt_p;
-                    break;
-                }
-            }
-        }
-        t = (step + 1) as f64 * dt_p;
-    }
-    if !took_off && outcome == Outcome::TimedOut {
-        outcome = Outcome::NeverActivated;
-    }
-    // Final sample at the end state.
-    let (clearance, _) = scenario.clearance(&state.position_ned_m);
-    let (r, p, y) = state.attitude.euler_angles();
-    let last = samples.last().copied();
-    if let Some(mut s) = last {
-        s.t = t;
-        s.pos_ned_m = state.position_ned_m.into();
-        s.vel_ned_m_s = state.velocity_ned_m_s().into();
-        s.euler_rad = [r, p, y];
-        s.rate_true_rad_s = state.body_rates_rad_s.into();
-        s.clearance_m = clearance;
-        s.target_range_m = (scenario.target.ned() - state.position_ned_m).norm();
-        if s.t > samples.last().map_or(-1.0, |l| l.t) {
-            samples.push(s);
         }
     }
-    Ok(Flight {
-        feedback: cfg.feedback,
-        allocation: cfg.allocation,
-        outcome,
-        end_time_s: t,
-        samples,
-        cycles,
-    })
+    Ok(rec.finish(cfg.feedback, cfg.allocation))
 }

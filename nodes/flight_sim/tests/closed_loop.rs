@@ -80,15 +80,21 @@ fn a_flight_is_deterministic_for_a_seed() {
     }
     assert_eq!(a.cycles, b.cycles);
     // One haltere estimate per stroke cycle from t = 0, airborne or not.
-    // Cycles run bottom to bottom, [−T/4 + mT, −T/4 + (m+1)T); m = 0 is cut
-    // by t = 0, and cycle m is complete once the midpoint of the last
-    // haltere step, t_end − dt/2, is within one step of its closing bottom.
-    // (Before rate_decoding fixed its cycle closing, 1 cycle in 3 was lost
-    // here: T = 133⅓ haltere steps at 150 Hz and dt = 5e-5 s.)
+    // Decoder cycles run bottom to bottom, [−T/4 + mT, −T/4 + (m+1)T); m = 0
+    // starts before t = 0, where there is no truth to compare with. The
+    // afferents of sensing cycle [mT, (m+1)T), which holds the end of decoder
+    // cycle m, are sent once the first haltere step starting at or after
+    // (m+1)T has been integrated, i.e. once the last Imu sample (t_end)
+    // covers its end: ceil((m+1)·T/dt) + 1 ≤ t_end/dt. (T = 133⅓ haltere
+    // steps at 150 Hz and dt = 5e-5 s, so the steps per cycle alternate.)
     let period = 1.0 / cfg.haltere.beat_freq_hz;
     let dt = cfg.haltere.dt;
-    let last = ((a.end_time_s + 0.5 * dt + 0.25 * period) / period).floor() as usize - 1;
-    assert_eq!(a.cycles.len(), last, "end {} s", a.end_time_s);
+    let end_steps = (a.end_time_s / dt).round();
+    let expected = (1..)
+        .take_while(|m| (f64::from(m + 1) * period / dt - 1e-9).ceil() + 1.0 <= end_steps)
+        .count();
+    assert!(expected > 200);
+    assert_eq!(a.cycles.len(), expected, "end {} s", a.end_time_s);
     for w in a.cycles.windows(2) {
         assert!((w[1].t_end_s - w[0].t_end_s - period).abs() < 1e-9);
     }

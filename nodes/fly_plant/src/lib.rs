@@ -36,6 +36,7 @@ pub mod derived;
 mod dynamics;
 pub mod params;
 pub mod plant;
+pub mod stage;
 
 pub use derived::{derive_table_5_2, AttitudeLoopDesign, DerivedParams, PerAxis};
 pub use dynamics::gyroscopic_terms_5_2;

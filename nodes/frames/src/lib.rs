@@ -219,7 +219,9 @@ mod tests {
         assert_eq!(e.to_string(), "sensing.haltere.dt: must be > 0");
         let r: Result<(), FieldError> = Err(FieldError::new("count", "must be ≥ 1"));
         assert_eq!(
-            r.map_err(FieldError::nested("campaniform")).unwrap_err().field,
+            r.map_err(FieldError::nested("campaniform"))
+                .unwrap_err()
+                .field,
             "campaniform.count"
         );
     }

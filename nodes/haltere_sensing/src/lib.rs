@@ -21,6 +21,7 @@ pub mod error_map;
 pub mod integrator;
 pub mod midstroke;
 pub mod params;
+pub mod stage;
 pub mod streaming;
 pub mod stroke;
 

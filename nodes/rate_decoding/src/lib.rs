@@ -27,6 +27,7 @@ pub mod metrics;
 pub mod rates_csv;
 pub mod reference;
 pub mod sim;
+pub mod stage;
 
 pub use calibration::{build_decoder, calibrate, Calibration, CalibrationSpec, DecoderKind};
 pub use decoder::{

@@ -1,0 +1,319 @@
+//! The haltere-sensing stage: `sensor_msgs/Imu` in, campaniform afferents
+//! per stroke cycle out (`haltere_msgs/HaltereAfferents`, one per side).
+//!
+//! This is the one place where the sensing chain is assembled: sampled body
+//! rates → [`RateStream`] (both halteres, eq. 3-12, RK4 at `haltere.dt`) →
+//! [`CampaniformPair`] (Ch. 4 fields, left side mirrored) → [`CycleBatcher`]
+//! (one batch per stroke cycle) → messages. The `haltere_sensing` node wraps
+//! it for DDS, and the embedded closed loop (`flight_sim`) calls it with the
+//! same messages in-process, so both compute the same afferents.
+//!
+//! Frames: the Imu's angular velocity is REP-103 body FLU and is converted
+//! once to the dissertation's FRD (`haltere_frames::flu_to_frd`, through
+//! `haltere_msgs::Vector3::to_body_frd`). θ in the afferents is in each
+//! haltere's own frame.
+
+use haltere_frames::{FieldError, Side};
+use haltere_msgs::haltere_msgs::haltere_frame_id;
+use haltere_msgs::validate::{check_imu_rates, imu_linear_acceleration, InvalidMessage};
+use haltere_msgs::{HaltereAfferents, HaltereState as StateMsg, Header, Imu, Time, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::campaniform::{CampaniformPair, CampaniformParams};
+use crate::integrator::side_index;
+use crate::streaming::{
+    Accepted, CycleBatch, CycleBatcher, RateSample, RateStream, Rejected, StepOut, StreamParams,
+};
+use crate::HaltereParams;
+
+/// Parameters of the sensing stage (the `haltere_sensing` node's, less ROS).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensingParams {
+    /// The haltere pair: frequencies (Hz), damping, stroke, setback, `dt`.
+    pub haltere: HaltereParams,
+    /// The campaniform fields: count, threshold range (rad), polarity.
+    pub campaniform: CampaniformParams,
+    /// Gap handling of the input stream, s.
+    pub stream: StreamParams,
+    /// Emit `HaltereState` messages.
+    pub publish_state: bool,
+    /// Emit the state every this many RK4 steps (≥ 1).
+    pub state_decimation: u32,
+    /// Fill `theta` / `theta_dot` of the afferents (the θ decoders need it).
+    pub include_deflection: bool,
+}
+
+impl Default for SensingParams {
+    fn default() -> Self {
+        Self {
+            haltere: HaltereParams::default(),
+            campaniform: CampaniformParams::default(),
+            stream: StreamParams::default(),
+            publish_state: false,
+            state_decimation: 20,
+            include_deflection: false,
+        }
+    }
+}
+
+impl SensingParams {
+    pub fn validate(&self) -> Result<(), FieldError> {
+        self.haltere.validate().map_err(|e| e.within("haltere"))?;
+        self.campaniform
+            .validate()
+            .map_err(|e| e.within("campaniform"))?;
+        self.stream.validate().map_err(|e| e.within("stream"))?;
+        if self.state_decimation == 0 {
+            return Err(FieldError::new("state_decimation", "must be ≥ 1"));
+        }
+        Ok(())
+    }
+}
+
+/// Why an input Imu was rejected; the stage keeps its state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ImuRejected {
+    #[error("{0}")]
+    Invalid(#[from] InvalidMessage),
+    #[error("{0}")]
+    Stream(#[from] Rejected),
+}
+
+/// What one accepted Imu produced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SensingOutput {
+    /// How the stream took the sample (`None` only for the default value).
+    pub accepted: Option<Accepted>,
+    /// Completed stroke cycles, `[right, left]` each.
+    pub afferents: Vec<[HaltereAfferents; 2]>,
+    /// Haltere states (with `publish_state`), `[right, left]` each.
+    pub states: Vec<[StateMsg; 2]>,
+}
+
+/// Both halteres, their fields and the cycle batcher (see the module docs).
+#[derive(Debug, Clone)]
+pub struct SensingStage {
+    params: SensingParams,
+    stream: RateStream,
+    fields: CampaniformPair,
+    batcher: CycleBatcher,
+    /// Afferent pairs emitted since the start (lockstep progress).
+    published: u64,
+}
+
+impl SensingStage {
+    pub fn new(params: SensingParams) -> Result<Self, FieldError> {
+        params.validate()?;
+        Ok(Self {
+            stream: RateStream::new(params.haltere, params.stream)
+                .map_err(|e| e.within("haltere"))?,
+            fields: CampaniformPair::new(&params.campaniform)
+                .map_err(|e| e.within("campaniform"))?,
+            batcher: CycleBatcher::new(&params.haltere).with_deflection(params.include_deflection),
+            published: 0,
+            params,
+        })
+    }
+
+    pub fn params(&self) -> &SensingParams {
+        &self.params
+    }
+
+    /// The halteres and their stream (for inspection).
+    pub fn stream(&self) -> &RateStream {
+        &self.stream
+    }
+
+    /// Afferent pairs emitted since the start.
+    pub fn published(&self) -> u64 {
+        self.published
+    }
+
+    /// Starts again at rest, as at construction (a `/clock` jump backwards).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.params.clone()).expect("parameters were validated");
+    }
+
+    /// Feeds one Imu. A rejected sample leaves the stage as it was.
+    pub fn push(&mut self, imu: &Imu) -> Result<SensingOutput, ImuRejected> {
+        check_imu_rates(imu)?;
+        let sample = RateSample {
+            t_ns: imu.header.stamp.as_nanos(),
+            w: imu.angular_velocity.to_body_frd(),
+        };
+        let decimation = u64::from(self.params.state_decimation);
+        let publish_state = self.params.publish_state;
+        let mut batches: Vec<CycleBatch> = Vec::new();
+        let mut steps: Vec<StepOut> = Vec::new();
+        let Self {
+            stream,
+            fields,
+            batcher,
+            ..
+        } = self;
+        let accepted = stream.push(sample, |step| {
+            let spikes = fields.step([step.end[0].theta, step.end[1].theta]);
+            if let Some(b) = batcher.push(step, spikes) {
+                batches.push(b);
+            }
+            if publish_state && (step.step + 1) % decimation == 0 {
+                steps.push(*step);
+            }
+        })?;
+        if let Accepted::Restarted { .. } = accepted {
+            // The stream restarted at rest: so do the fields and the batcher.
+            self.fields =
+                CampaniformPair::new(&self.params.campaniform).expect("parameters were validated");
+            self.batcher.clear();
+        }
+        let accel = imu_linear_acceleration(imu);
+        let num_sensilla = self.params.campaniform.count as u32;
+        let afferents: Vec<_> = batches
+            .into_iter()
+            .map(|b| afferents(b, num_sensilla, accel, imu.header.stamp))
+            .collect();
+        self.published += afferents.len() as u64;
+        let states = steps
+            .iter()
+            .map(|s| [Side::Right, Side::Left].map(|side| self.state_msg(s, side, &sample)))
+            .collect();
+        Ok(SensingOutput {
+            accepted: Some(accepted),
+            afferents,
+            states,
+        })
+    }
+
+    /// The state of one haltere at the end of `step`, with the body rate of
+    /// the latest sample expressed in the haltere frame.
+    fn state_msg(&self, step: &StepOut, side: Side, sample: &RateSample) -> StateMsg {
+        let pair = self.stream.pair();
+        let frame = match side {
+            Side::Right => &pair.frames().right,
+            Side::Left => &pair.frames().left,
+        };
+        let i = side_index(side);
+        let stamp = step.t_start_ns + (step.dt * 1e9).round() as i64;
+        let mut m = StateMsg {
+            header: Header::new(
+                Time::from_nanos(stamp).unwrap_or_default(),
+                haltere_frame_id(side),
+            ),
+            side: side.name().to_owned(),
+            gamma: pair.stroke().sample(step.t_start + step.dt).gamma,
+            theta: step.end[i].theta,
+            theta_dot: step.end[i].theta_dot,
+            ..Default::default()
+        };
+        m.set_rates(&frame.from_body(&sample.w));
+        m
+    }
+}
+
+/// The afferents `[right, left]` of `batch`; `accel`: the specific force of
+/// the latest input Imu (m/s², FLU) with its covariance, if it had one;
+/// `input_stamp`: that Imu's stamp.
+fn afferents(
+    batch: CycleBatch,
+    num_sensilla: u32,
+    accel: Option<(Vector3, [f64; 9])>,
+    input_stamp: Time,
+) -> [HaltereAfferents; 2] {
+    let CycleBatch {
+        cycle,
+        t0_ns,
+        dt,
+        spikes,
+        phase,
+        theta,
+        theta_dot,
+        ..
+    } = batch;
+    let ([sr, sl], [tr, tl], [dr, dl]) = (spikes, theta, theta_dot);
+    let message = |side: Side, spike_counts, theta, theta_dot| {
+        let mut m = HaltereAfferents {
+            header: Header::new(
+                Time::from_nanos(t0_ns).unwrap_or_default(),
+                haltere_frame_id(side),
+            ),
+            side: side.name().to_owned(),
+            stroke_cycle: cycle.min(u64::from(u32::MAX)) as u32,
+            dt,
+            num_sensilla,
+            spike_counts,
+            stroke_phase: phase.clone(),
+            theta,
+            theta_dot,
+            input_stamp,
+            ..Default::default()
+        };
+        m.set_linear_acceleration(accel);
+        m
+    };
+    [
+        message(Side::Right, sr, tr, dr),
+        message(Side::Left, sl, tl, dl),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn imu(t_ns: i64, w_flu: [f64; 3]) -> Imu {
+        Imu {
+            header: Header::new(Time::from_nanos(t_ns).unwrap(), "base_link"),
+            angular_velocity: Vector3 {
+                x: w_flu[0],
+                y: w_flu[1],
+                z: w_flu[2],
+            },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn one_cycle_pair_per_stroke_period_with_the_input_stamp() {
+        let mut s = SensingStage::new(SensingParams::default()).unwrap();
+        let mut pairs = Vec::new();
+        // 0.1 s of 1 kHz samples at 200 Hz beat: 20 complete cycles minus the open one.
+        for k in 0..=100 {
+            let out = s.push(&imu(k * 1_000_000, [0.5, -0.2, 0.3])).unwrap();
+            for p in out.afferents {
+                assert_eq!(p[0].input_stamp.as_nanos(), k * 1_000_000);
+                pairs.push(p);
+            }
+        }
+        assert_eq!(pairs.len(), 19);
+        assert_eq!(s.published(), 19);
+        for (c, [r, l]) in pairs.iter().enumerate() {
+            assert_eq!(r.stroke_cycle as usize, c);
+            assert_eq!((r.side.as_str(), l.side.as_str()), ("right", "left"));
+            assert_eq!(r.len(), 100, "5 ms cycle of 5e-5 s steps");
+            r.validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn a_rejected_sample_changes_nothing() {
+        let mut a = SensingStage::new(SensingParams::default()).unwrap();
+        let mut b = a.clone();
+        let good: Vec<_> = (0..40)
+            .map(|k| imu(k * 1_000_000, [1.0, 0.0, -1.0]))
+            .collect();
+        let mut out_a = Vec::new();
+        let mut out_b = Vec::new();
+        for (k, m) in good.iter().enumerate() {
+            out_a.extend(a.push(m).unwrap().afferents);
+            if k == 20 {
+                let mut nan = m.clone();
+                nan.angular_velocity.y = f64::NAN;
+                assert!(b.push(&nan).is_err());
+                assert!(b.push(&imu(0, [0.0; 3])).is_err(), "stamp went backwards");
+            }
+            out_b.extend(b.push(m).unwrap().afferents);
+        }
+        assert_eq!(out_a, out_b);
+    }
+}

@@ -1,0 +1,545 @@
+//! The rate-decoding stage: `haltere_msgs/HaltereAfferents` in (both sides),
+//! a haltere-measured `sensor_msgs/Imu` (REP-145) and its
+//! `haltere_msgs/HaltereRateCycle` out, once per stroke cycle.
+//!
+//! The `rate_decoding` node wraps it for DDS and the embedded closed loop
+//! (`flight_sim`) calls it in-process with the same messages.
+//!
+//! # Stroke-cycle assembly ([`CycleAssembler`])
+//! The two sides of a cycle arrive as separate messages, in any order. A
+//! cycle is decoded once both sides are there. An older cycle still missing
+//! a side then never completes and is dropped. A cycle index that goes
+//! backwards means the sensing side restarted: the decoder restarts too. A
+//! gap in the cycle indices restarts the decoder (its state would straddle
+//! the gap). Each step's start state is the previous step's end state,
+//! across messages; at rest before cycle 0.
+//!
+//! # Time
+//! Step k of a message is at haltere time `t = c·T + φ₀/ωh + k·dt`; the
+//! haltere clock's zero in sim time is `stamp − round(t₀·10⁹)` ns.
+//!
+//! # Output
+//! `header.stamp` = the middle of the stroke cycle; `angular_velocity` = the
+//! decoded body rates, FRD → FLU once; covariance diagonal,
+//! `angular_velocity_variance` or, when negative, the quantisation variance
+//! of the calibration (one spike's worth of rate, squared, over 12);
+//! orientation marked unknown; `linear_acceleration` = what the afferents
+//! carry (when `pass_linear_acceleration`), else marked not provided.
+
+use std::collections::BTreeMap;
+
+use haltere_frames::{BodyFrd, FieldError};
+use haltere_msgs::validate::check_stamp;
+use haltere_msgs::{HaltereAfferents, HaltereRateCycle, Header, Imu, Time, Vector3};
+use haltere_sensing::campaniform::CampaniformParams;
+use haltere_sensing::integrator::side_index;
+use haltere_sensing::{HaltereParams, HaltereState};
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    build_decoder, AfferentStep, Calibration, CycleEstimate, DecoderKind, RateDecoder, SideSample,
+};
+
+/// Parameters of the decoding stage (the `rate_decoding` node's, less ROS).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecodingParams {
+    /// The haltere pair the afferents come from; must equal the sensing side's.
+    pub haltere: HaltereParams,
+    /// The campaniform fields, for the calibration.
+    pub campaniform: CampaniformParams,
+    /// Which decoder (see [`DecoderKind`]).
+    pub decoder: DecoderKind,
+    /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
+    pub muscle_filter: bool,
+    /// `header.frame_id` of the output (REP-145: the sensor frame).
+    pub frame_id: String,
+    /// Diagonal of `angular_velocity_covariance`, (rad/s)²; < 0: from the
+    /// calibration.
+    pub angular_velocity_variance: f64,
+    /// Pass on the input Imu's `linear_acceleration` carried by the afferents.
+    pub pass_linear_acceleration: bool,
+}
+
+impl Default for DecodingParams {
+    fn default() -> Self {
+        Self {
+            haltere: HaltereParams::default(),
+            campaniform: CampaniformParams::default(),
+            decoder: DecoderKind::Campaniform,
+            muscle_filter: false,
+            frame_id: "base_link".into(),
+            angular_velocity_variance: -1.0,
+            pass_linear_acceleration: true,
+        }
+    }
+}
+
+impl DecodingParams {
+    pub fn validate(&self) -> Result<(), FieldError> {
+        self.haltere.validate().map_err(|e| e.within("haltere"))?;
+        self.campaniform
+            .validate()
+            .map_err(|e| e.within("campaniform"))?;
+        if self.frame_id.trim().is_empty() {
+            return Err(FieldError::new("frame_id", "must not be empty (REP-145)"));
+        }
+        if !self.angular_velocity_variance.is_finite() {
+            return Err(FieldError::new(
+                "angular_velocity_variance",
+                "must be finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The quantisation variance of a calibration, (rad/s)²: one spike's worth
+/// of rate, squared, over 12, on every axis (the largest gain of both sides).
+pub fn calibration_variance(cal: &Calibration) -> f64 {
+    match cal {
+        Calibration::Campaniform(c) => {
+            let k = c
+                .sides
+                .iter()
+                .flat_map(|g| {
+                    [
+                        g.lateral_per_spike.abs(),
+                        g.yaw_per_spike_positive.abs(),
+                        g.yaw_per_spike_negative.abs(),
+                    ]
+                })
+                .fold(0.0, f64::max);
+            k * k / 12.0
+        }
+        _ => 0.0,
+    }
+}
+
+/// Why an afferents message was rejected; the stage keeps its state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AfferentsRejected {
+    #[error("{0}")]
+    Invalid(String),
+    #[error(
+        "decoder '{0}' decodes the deflection θ, but the afferents carry none: \
+         start haltere_sensing with include_deflection:=true"
+    )]
+    NoDeflection(&'static str),
+}
+
+/// One decoded stroke cycle as messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecodedCycle {
+    pub imu: Imu,
+    pub cycle: HaltereRateCycle,
+}
+
+/// What one accepted afferents message produced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DecodingOutput {
+    pub cycles: Vec<DecodedCycle>,
+    /// What was dropped or restarted on the way (for a rate-limited log).
+    pub notes: Vec<String>,
+}
+
+/// Afferents of one cycle waiting for the other side.
+#[derive(Debug, Clone, Default)]
+struct Pending {
+    sides: [Option<HaltereAfferents>; 2],
+}
+
+/// Pairs the sides of each stroke cycle (see the module docs).
+#[derive(Debug, Clone, Default)]
+pub struct CycleAssembler {
+    pending: BTreeMap<u32, Pending>,
+    last_cycle: Option<u32>,
+    /// A cycle went backwards: the decoder restarts before the next cycle.
+    restart: bool,
+}
+
+/// What the assembler made of one message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Assembled {
+    /// Waiting for the other side (or the cycle was skipped).
+    Waiting,
+    /// Both sides of a cycle, `[right, left]`; `restart`: the decoder must
+    /// restart first (a cycle went backwards or cycles are missing).
+    Complete {
+        sides: Box<[HaltereAfferents; 2]>,
+        restart: bool,
+    },
+}
+
+impl CycleAssembler {
+    /// The last cycle handed out.
+    pub fn last_cycle(&self) -> Option<u32> {
+        self.last_cycle
+    }
+
+    pub fn clear(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Adds one side's message (its `side` already validated).
+    pub fn push(&mut self, m: HaltereAfferents, notes: &mut Vec<String>) -> Assembled {
+        let Ok(side) = m.side().map(side_index) else {
+            return Assembled::Waiting;
+        };
+        let cycle = m.stroke_cycle;
+        if let Some(last) = self.last_cycle.filter(|l| cycle <= *l) {
+            notes.push(format!(
+                "stroke cycle went from {last} to {cycle}: decoder restarted"
+            ));
+            self.pending.retain(|c, _| *c >= cycle);
+            self.last_cycle = None;
+            self.restart = true;
+        }
+        let entry = self.pending.entry(cycle).or_default();
+        entry.sides[side] = Some(m);
+        if !entry.sides.iter().all(Option::is_some) {
+            return Assembled::Waiting;
+        }
+        let stale: Vec<u32> = self.pending.range(..cycle).map(|(c, _)| *c).collect();
+        for c in stale {
+            self.pending.remove(&c);
+            notes.push(format!(
+                "afferents of stroke cycle {c} lost on one side: skipped"
+            ));
+        }
+        let Some(Pending {
+            sides: [Some(r), Some(l)],
+        }) = self.pending.remove(&cycle)
+        else {
+            return Assembled::Waiting;
+        };
+        if r.len() != l.len() || (r.dt - l.dt).abs() > 1e-15 || r.header.stamp != l.header.stamp {
+            notes.push(format!(
+                "stroke cycle {cycle}: left and right afferents disagree; skipped"
+            ));
+            return Assembled::Waiting;
+        }
+        if let Some(last) = self.last_cycle.filter(|l| cycle != l + 1) {
+            notes.push(format!(
+                "stroke cycles {}..{} missing: decoder restarted",
+                last + 1,
+                cycle - 1
+            ));
+            self.restart = true;
+        }
+        self.last_cycle = Some(cycle);
+        Assembled::Complete {
+            sides: Box::new([r, l]),
+            restart: std::mem::take(&mut self.restart),
+        }
+    }
+}
+
+/// Decoder, calibration and cycle assembly (see the module docs).
+pub struct DecodingStage {
+    params: DecodingParams,
+    cal: Calibration,
+    variance: f64,
+    decoder: Box<dyn RateDecoder>,
+    assembler: CycleAssembler,
+    /// State at the end of the last step decoded, `[right, left]`.
+    last_end: [Option<HaltereState>; 2],
+    /// Afferent pairs decoded and Imu samples emitted since the start.
+    inputs: u64,
+    outputs: u64,
+}
+
+impl DecodingStage {
+    /// A stage with calibration constants from `rate_decoding::calibrate`.
+    pub fn new(params: DecodingParams, cal: Calibration) -> Result<Self, FieldError> {
+        params.validate()?;
+        let decoder =
+            build_decoder(&params.haltere, &cal, None).map_err(|e| e.within("haltere"))?;
+        let mut s = Self {
+            variance: 0.0,
+            decoder,
+            cal,
+            assembler: CycleAssembler::default(),
+            last_end: [None; 2],
+            inputs: 0,
+            outputs: 0,
+            params,
+        };
+        s.set_variance(s.params.angular_velocity_variance);
+        Ok(s)
+    }
+
+    pub fn params(&self) -> &DecodingParams {
+        &self.params
+    }
+    pub fn calibration(&self) -> &Calibration {
+        &self.cal
+    }
+    /// The variance on the output's covariance diagonal, (rad/s)².
+    pub fn variance(&self) -> f64 {
+        self.variance
+    }
+    /// Afferent pairs decoded since the start (lockstep progress).
+    pub fn inputs(&self) -> u64 {
+        self.inputs
+    }
+    /// Imu samples emitted since the start (lockstep progress).
+    pub fn outputs(&self) -> u64 {
+        self.outputs
+    }
+
+    /// Sets the output variance; < 0: from the calibration.
+    pub fn set_variance(&mut self, v: f64) {
+        self.params.angular_velocity_variance = v;
+        self.variance = if v < 0.0 {
+            calibration_variance(&self.cal)
+        } else {
+            v
+        };
+    }
+    pub fn set_muscle_filter(&mut self, on: bool) {
+        self.params.muscle_filter = on;
+    }
+    pub fn set_frame_id(&mut self, frame_id: &str) {
+        self.params.frame_id = frame_id.to_owned();
+    }
+
+    /// Starts again as constructed (a `/clock` jump backwards).
+    pub fn reset(&mut self) {
+        self.restart_decoder();
+        self.assembler.clear();
+    }
+
+    fn restart_decoder(&mut self) {
+        if let Ok(d) = build_decoder(&self.params.haltere, &self.cal, None) {
+            self.decoder = d;
+        }
+        self.last_end = [None; 2];
+    }
+
+    /// Adds one side's message. A rejected message leaves the stage as it was.
+    pub fn push(&mut self, m: HaltereAfferents) -> Result<DecodingOutput, AfferentsRejected> {
+        check_afferents(&m).map_err(AfferentsRejected::Invalid)?;
+        if self.params.decoder != DecoderKind::Campaniform && !m.has_deflection() {
+            return Err(AfferentsRejected::NoDeflection(self.params.decoder.name()));
+        }
+        let mut out = DecodingOutput::default();
+        if let Assembled::Complete { sides, restart } = self.assembler.push(m, &mut out.notes) {
+            if restart {
+                self.restart_decoder();
+            }
+            self.inputs += 1;
+            let [r, l] = *sides;
+            out.cycles = self.decode(&r, &l);
+            self.outputs += out.cycles.len() as u64;
+        }
+        Ok(out)
+    }
+
+    /// Haltere time of step 0 of a message: `c·T + φ₀/ωh`.
+    fn t_h0(&self, m: &HaltereAfferents) -> f64 {
+        let mut phase0 = m.stroke_phase.first().copied().unwrap_or(0.0);
+        if phase0 > std::f64::consts::PI {
+            phase0 -= std::f64::consts::TAU; // rounding just below a cycle start
+        }
+        let p = &self.params.haltere;
+        f64::from(m.stroke_cycle) * p.period() + phase0 / p.omega_h()
+    }
+
+    /// Decodes the steps of one complete cycle.
+    fn decode(&mut self, r: &HaltereAfferents, l: &HaltereAfferents) -> Vec<DecodedCycle> {
+        let t_h0 = self.t_h0(r);
+        let origin = r.header.stamp.as_nanos() - (t_h0 * 1e9).round() as i64;
+        let msgs = [r, l];
+        // Without θ (the campaniform decoder reads only spikes) the state is at rest.
+        let end = |i: usize, k: usize| match msgs[i].has_deflection() {
+            true => HaltereState {
+                theta: msgs[i].theta[k],
+                theta_dot: msgs[i].theta_dot[k],
+            },
+            false => HaltereState::default(),
+        };
+        let mut estimates = Vec::new();
+        for k in 0..r.len() {
+            let sides = [0, 1].map(|i| SideSample {
+                spikes: u32::from(msgs[i].spike_counts[k]),
+                start: match (k, self.last_end[i]) {
+                    (0, Some(s)) => s,
+                    // The halteres start at rest with cycle 0.
+                    (0, None) if r.stroke_cycle == 0 => HaltereState::default(),
+                    (0, None) => end(i, 0),
+                    _ => end(i, k - 1),
+                },
+                end: end(i, k),
+            });
+            let step = AfferentStep {
+                t_start: t_h0 + k as f64 * r.dt,
+                dt: r.dt,
+                sides,
+            };
+            if let Some(e) = self.decoder.push(&step) {
+                estimates.push(e);
+            }
+        }
+        if let Some(k) = r.len().checked_sub(1) {
+            self.last_end = [end(0, k), end(1, k)].map(Some);
+        }
+        let accel = r
+            .linear_acceleration()
+            .filter(|_| self.params.pass_linear_acceleration);
+        estimates
+            .iter()
+            .filter_map(|e| self.messages(e, origin, accel, r.input_stamp))
+            .collect()
+    }
+
+    /// The Imu and cycle message of one estimate; `None` when not finite.
+    fn messages(
+        &self,
+        e: &CycleEstimate,
+        origin_ns: i64,
+        accel: Option<(Vector3, [f64; 9])>,
+        available: Time,
+    ) -> Option<DecodedCycle> {
+        let body = if self.params.muscle_filter {
+            e.body_filtered
+        } else {
+            e.body
+        };
+        if body.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        let w = Vector3::from_body_frd(&BodyFrd::new(body[0], body[1], body[2]));
+        let at =
+            |t: f64| Time::from_nanos(origin_ns + (t * 1e9).round() as i64).unwrap_or_default();
+        let header = Header::new(
+            at(0.5 * (e.t_start + e.t_end)),
+            self.params.frame_id.as_str(),
+        );
+        let v = self.variance;
+        let mut imu = Imu {
+            header: header.clone(),
+            angular_velocity: w,
+            angular_velocity_covariance: [v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v],
+            ..Default::default()
+        };
+        imu.mark_orientation_unknown();
+        match accel {
+            Some((a, c)) => {
+                imu.linear_acceleration = a;
+                imu.linear_acceleration_covariance = c;
+            }
+            None => imu.linear_acceleration_covariance = Imu::COVARIANCE_NOT_PROVIDED,
+        }
+        let cycle = HaltereRateCycle {
+            header,
+            stroke_cycle: e.cycle.clamp(0, i64::from(u32::MAX)) as u32,
+            start: at(e.t_start),
+            end: at(e.t_end),
+            available,
+            angular_velocity: w,
+        };
+        Some(DecodedCycle { imu, cycle })
+    }
+}
+
+/// The checks an afferents message must pass before it is decoded.
+pub fn check_afferents(m: &HaltereAfferents) -> Result<(), String> {
+    m.validate().map_err(|e| e.to_string())?;
+    check_stamp(&m.header.stamp).map_err(|e| e.to_string())?;
+    check_stamp(&m.input_stamp).map_err(|e| format!("input_stamp: {e}"))?;
+    if !m.stroke_phase.iter().all(|p| p.is_finite()) {
+        return Err("stroke_phase is not finite".into());
+    }
+    if !m.theta.iter().chain(&m.theta_dot).all(|x| x.is_finite()) {
+        return Err("theta or theta_dot is not finite".into());
+    }
+    if !(m.linear_acceleration.is_finite()
+        && m.linear_acceleration_covariance
+            .iter()
+            .all(|c| c.is_finite()))
+    {
+        return Err("linear_acceleration or its covariance is not finite".into());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn side(cycle: u32, side: &str) -> HaltereAfferents {
+        HaltereAfferents {
+            header: Header::new(Time::from_nanos(i64::from(cycle) * 5_000_000).unwrap(), ""),
+            side: side.into(),
+            stroke_cycle: cycle,
+            dt: 5e-5,
+            num_sensilla: 110,
+            spike_counts: vec![0; 100],
+            stroke_phase: vec![0.0; 100],
+            ..Default::default()
+        }
+    }
+
+    fn complete(a: Assembled) -> Option<(u32, bool)> {
+        match a {
+            Assembled::Complete { sides, restart } => Some((sides[0].stroke_cycle, restart)),
+            Assembled::Waiting => None,
+        }
+    }
+
+    #[test]
+    fn sides_pair_in_any_order_and_stale_halves_are_dropped() {
+        let mut a = CycleAssembler::default();
+        let mut notes = Vec::new();
+        assert_eq!(complete(a.push(side(0, "left"), &mut notes)), None);
+        assert_eq!(
+            complete(a.push(side(0, "right"), &mut notes)),
+            Some((0, false))
+        );
+        // Cycle 1 loses its left side; cycle 2 completes and drops it.
+        assert_eq!(complete(a.push(side(1, "right"), &mut notes)), None);
+        assert_eq!(complete(a.push(side(2, "right"), &mut notes)), None);
+        assert_eq!(
+            complete(a.push(side(2, "left"), &mut notes)),
+            Some((2, true)),
+            "a gap in the cycles restarts the decoder"
+        );
+        assert!(
+            notes.iter().any(|n| n.contains("cycle 1 lost")),
+            "{notes:?}"
+        );
+    }
+
+    #[test]
+    fn a_cycle_that_goes_backwards_restarts_once_it_completes() {
+        let mut a = CycleAssembler::default();
+        let mut notes = Vec::new();
+        for c in 0..3 {
+            a.push(side(c, "right"), &mut notes);
+            a.push(side(c, "left"), &mut notes);
+        }
+        assert_eq!(complete(a.push(side(0, "right"), &mut notes)), None);
+        assert_eq!(
+            complete(a.push(side(0, "left"), &mut notes)),
+            Some((0, true))
+        );
+        assert_eq!(complete(a.push(side(1, "left"), &mut notes)), None);
+        assert_eq!(
+            complete(a.push(side(1, "right"), &mut notes)),
+            Some((1, false))
+        );
+    }
+
+    #[test]
+    fn mismatched_sides_are_skipped() {
+        let mut a = CycleAssembler::default();
+        let mut notes = Vec::new();
+        let mut l = side(0, "left");
+        l.spike_counts.pop();
+        l.stroke_phase.pop();
+        a.push(side(0, "right"), &mut notes);
+        assert_eq!(complete(a.push(l, &mut notes)), None);
+        assert!(notes[0].contains("disagree"));
+    }
+}
