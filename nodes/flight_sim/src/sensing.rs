@@ -75,6 +75,7 @@ impl HaltereFeedback {
                 Calibration::Campaniform(_) => "haltere-campaniform",
                 Calibration::Midstroke(_) => "haltere-midstroke",
                 Calibration::Demod(_) => "haltere-demod",
+                Calibration::Calibrated(_) => "haltere-calibrated",
             },
             chain: Chain::new(params, field, decoder)?,
             last: None,

@@ -29,6 +29,9 @@
 //! ERRATA item 8: constants differ between stroke forms; each calibration
 //! records the form it was found for and [`build_decoder`] refuses a mismatch.
 
+use crate::calibrated::{
+    calibrate_calibrated, CalibratedCalibration, CalibratedSideDecoder, CalibratedSpec,
+};
 use crate::campaniform::{CampaniformCalibration, CampaniformGains, CampaniformSideDecoder};
 use crate::decoder::{
     AfferentStep, Bilateral, CycleClock, RateDecoder, SideDecoder, SideEstimate, SideSample,
@@ -46,25 +49,53 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DecoderKind {
-    /// Campaniform spikes, (4-6)/(4-7).
+    /// The dissertation's spike decoder exactly as printed, (4-6)/(4-7)
+    /// (`campaniform`; `printed` is accepted too). Every Ch. 4/Ch. 5 figure
+    /// and number comes from it, and the science commands default to it.
+    #[serde(alias = "printed")]
     Campaniform,
     /// Ideal continuous mid-stroke decoder of Ch. 3.
     Midstroke,
     /// Frequency demodulation at ωh and 2ωh (Wu and Wood).
     Demod,
+    /// The same spikes through a calibrated inverse map of combined rates
+    /// ([`crate::calibrated`]).
+    Calibrated,
 }
 
 impl DecoderKind {
-    pub const ALL: [DecoderKind; 3] = [
+    pub const ALL: [DecoderKind; 4] = [
         DecoderKind::Campaniform,
         DecoderKind::Midstroke,
         DecoderKind::Demod,
+        DecoderKind::Calibrated,
     ];
     pub fn name(self) -> &'static str {
         match self {
             DecoderKind::Campaniform => "campaniform",
             DecoderKind::Midstroke => "midstroke",
             DecoderKind::Demod => "demod",
+            DecoderKind::Calibrated => "calibrated",
+        }
+    }
+    /// Whether it decodes the deflection θ (which afferents carry only on
+    /// request) rather than the spikes alone.
+    pub fn needs_deflection(self) -> bool {
+        matches!(self, DecoderKind::Midstroke | DecoderKind::Demod)
+    }
+}
+
+impl std::str::FromStr for DecoderKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "campaniform" | "printed" => Ok(DecoderKind::Campaniform),
+            "midstroke" => Ok(DecoderKind::Midstroke),
+            "demod" => Ok(DecoderKind::Demod),
+            "calibrated" => Ok(DecoderKind::Calibrated),
+            _ => Err(format!(
+                "unknown decoder '{s}' (campaniform or printed, midstroke, demod, calibrated)"
+            )),
         }
     }
 }
@@ -73,9 +104,11 @@ impl DecoderKind {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "decoder", rename_all = "lowercase")]
 pub enum Calibration {
+    #[serde(alias = "printed")]
     Campaniform(CampaniformCalibration),
     Midstroke(MidstrokeCalibration),
     Demod(DemodCalibration),
+    Calibrated(CalibratedCalibration),
 }
 
 impl Calibration {
@@ -84,7 +117,15 @@ impl Calibration {
             Calibration::Campaniform(_) => DecoderKind::Campaniform,
             Calibration::Midstroke(_) => DecoderKind::Midstroke,
             Calibration::Demod(_) => DecoderKind::Demod,
+            Calibration::Calibrated(_) => DecoderKind::Calibrated,
         }
+    }
+
+    /// Read a calibration file (JSON, as `haltere calibrate --out` writes it).
+    pub fn from_json_file(path: &std::path::Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 
@@ -96,6 +137,8 @@ pub struct CalibrationSpec {
     pub saturation_fractions: Vec<f64>,
     /// Cycles simulated and averaged per calibration run.
     pub window: AveragingWindow,
+    /// The calibrated decoder's grid ([`crate::calibrated`]).
+    pub calibrated: CalibratedSpec,
 }
 
 impl Default for CalibrationSpec {
@@ -103,6 +146,7 @@ impl Default for CalibrationSpec {
         Self {
             saturation_fractions: vec![0.15, 0.3, 0.45],
             window: AveragingWindow::default(),
+            calibrated: CalibratedSpec::default(),
         }
     }
 }
@@ -110,6 +154,7 @@ impl Default for CalibrationSpec {
 impl CalibrationSpec {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.window.validate()?;
+        self.calibrated.validate()?;
         if self.saturation_fractions.is_empty()
             || self
                 .saturation_fractions
@@ -188,7 +233,7 @@ fn neutral_gains() -> CampaniformGains {
 }
 
 /// Peak tensile strain per rad/s of one in-plane component (probe at 1 rad/s).
-fn peak_tension_per_rate(
+pub(crate) fn peak_tension_per_rate(
     params: &HaltereParams,
     field: &CampaniformParams,
     side: Side,
@@ -382,6 +427,12 @@ pub fn calibrate(
         }
         DecoderKind::Midstroke => Calibration::Midstroke(calibrate_midstroke(params, spec)?),
         DecoderKind::Demod => Calibration::Demod(calibrate_demod(params, spec)?),
+        DecoderKind::Calibrated => Calibration::Calibrated(calibrate_calibrated(
+            params,
+            field,
+            &spec.calibrated,
+            &|| {},
+        )?),
     })
 }
 
@@ -397,6 +448,10 @@ pub fn build_decoder(
         Calibration::Campaniform(c) => Some(c.stroke),
         Calibration::Demod(c) => Some(c.stroke),
         Calibration::Midstroke(_) => None,
+        Calibration::Calibrated(c) => {
+            c.tables().check_matches(params, None)?;
+            None
+        }
     };
     if let Some(s) = stroke {
         if s != params.stroke {
@@ -440,6 +495,15 @@ pub fn build_decoder(
             [
                 DemodSideDecoder::new(params, *c),
                 DemodSideDecoder::new(params, *c),
+            ],
+            muscle_tau,
+        )),
+        Calibration::Calibrated(c) => Box::new(Bilateral::new(
+            "calibrated",
+            params,
+            [
+                CalibratedSideDecoder::new(*c, 0),
+                CalibratedSideDecoder::new(*c, 1),
             ],
             muscle_tau,
         )),

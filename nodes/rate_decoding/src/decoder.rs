@@ -165,7 +165,16 @@ pub trait SideDecoder: Send {
     fn finish(&mut self) -> SideEstimate;
     /// Drop the accumulated partial cycle.
     fn clear(&mut self);
+    /// Decode the cycle just finished again, now that the bilateral
+    /// combination gives this haltere's out-of-plane component Ω2 (rad/s, its
+    /// own frame). `None`: this decoder does not use Ω2 (the default).
+    fn refine(&mut self, _omega2: f64) -> Option<SideEstimate> {
+        None
+    }
 }
+
+/// Passes of [`SideDecoder::refine`] per cycle.
+const REFINE_PASSES: usize = 2;
 
 /// The interface all rate decoders share, for the experiments and the nodes.
 pub trait RateDecoder: Send {
@@ -349,11 +358,31 @@ impl<D: SideDecoder> RateDecoder for Bilateral<D> {
 impl<D: SideDecoder> Bilateral<D> {
     /// The estimate of the cycle `m` over `[start, end)` just accumulated.
     fn finish(&mut self, m: i64, start: f64, end: f64) -> CycleEstimate {
-        let est = [self.sides[0].finish(), self.sides[1].finish()];
-        let w: BodyFrd = self.frames.body_from_in_plane(
-            [est[0].omega1, est[0].omega3],
-            [est[1].omega1, est[1].omega3],
-        );
+        let mut est = [self.sides[0].finish(), self.sides[1].finish()];
+        let combine = |est: &[SideEstimate; 2]| -> BodyFrd {
+            self.frames.body_from_in_plane(
+                [est[0].omega1, est[0].omega3],
+                [est[1].omega1, est[1].omega3],
+            )
+        };
+        let mut w = combine(&est);
+        for _ in 0..REFINE_PASSES {
+            let omega2 = [
+                self.frames.right.from_body(&w).y,
+                self.frames.left.from_body(&w).y,
+            ];
+            let mut refined = false;
+            for (i, o2) in omega2.into_iter().enumerate() {
+                if let Some(e) = self.sides[i].refine(o2) {
+                    est[i] = e;
+                    refined = true;
+                }
+            }
+            if !refined {
+                break;
+            }
+            w = combine(&est);
+        }
         let body = [w.x, w.y, w.z];
         let body_filtered = self.filter.update(body);
         self.stats.cycles += 1;

@@ -3,7 +3,10 @@
 //! * [`decoder`]: the streaming interface ([`RateDecoder`]: one integration
 //!   step in, one estimate per stroke cycle out), the stroke-cycle clock,
 //!   bilateral combination (4-3)–(4-5) and the muscle filter of §5.3.3.
-//! * [`campaniform`]: the spike decoder (4-6)/(4-7) with the spike-phase yaw sign.
+//! * [`campaniform`]: the spike decoder (4-6)/(4-7) as printed, with the
+//!   spike-phase yaw sign (`DecoderKind::Campaniform`, the science default).
+//! * [`calibrated`]: the calibrated spike decoder, the same spikes through an
+//!   inverse map of combined rates (`DecoderKind::Calibrated`).
 //! * [`reference`]: the continuous mid-stroke decoder of Ch. 3 and the
 //!   frequency demodulator at ωh and 2ωh.
 //! * [`calibration`]: driving the model with known rates; the constants as a
@@ -19,6 +22,8 @@
 //! itself, with the left/right mirror convention, is
 //! `haltere_sensing::campaniform`. Nothing here knows of DDS.
 
+pub mod accuracy;
+pub mod calibrated;
 pub mod calibration;
 pub mod campaniform;
 pub mod datasheet;
