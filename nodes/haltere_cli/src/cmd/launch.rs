@@ -4,16 +4,14 @@
 //! them all with SIGINT, then SIGKILL after `--grace-s`.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
-use anyhow::Context;
 use clap::Args;
 use serde::Deserialize;
 
+use super::supervise::{self, NodeSet, Stopped};
 use crate::output::{CliError, CliResult};
 
 #[derive(Args)]
@@ -52,37 +50,6 @@ struct NodeSpec {
     args: Vec<String>,
 }
 
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-fn executable(name: &str) -> PathBuf {
-    if let Some(dir) = std::env::current_exe()
-        .ok()
-        .and_then(|e| e.parent().map(Path::to_path_buf))
-    {
-        let p = dir.join(name);
-        if p.is_file() {
-            return p;
-        }
-    }
-    PathBuf::from(name)
-}
-
-fn pump(prefix: String, stream: impl std::io::Read + Send + 'static, to_stderr: bool) {
-    std::thread::spawn(move || {
-        for line in BufReader::new(stream).lines().map_while(Result::ok) {
-            if to_stderr {
-                let _ = writeln!(std::io::stderr().lock(), "[{prefix}] {line}");
-            } else {
-                let _ = writeln!(std::io::stdout().lock(), "[{prefix}] {line}");
-            }
-        }
-    });
-}
-
 pub fn run(a: LaunchArgs) -> CliResult {
     let text = std::fs::read_to_string(&a.file)
         .map_err(|e| CliError::Usage(format!("cannot read {}: {e}", a.file.display())))?;
@@ -109,14 +76,11 @@ pub fn run(a: LaunchArgs) -> CliResult {
             )));
         }
     }
-    unsafe {
-        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
-        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
-    }
-
-    let mut children: Vec<(String, Child)> = Vec::new();
+    supervise::install_stop_handler();
+    let mut nodes = NodeSet::new(supervise::prefixing_sink());
+    let mut failed = false;
     for n in &spec.nodes {
-        let mut cmd = Command::new(executable(&n.executable));
+        let mut cmd = Command::new(supervise::executable(&n.executable));
         cmd.arg("--ros-args");
         if let Some(p) = &params {
             cmd.arg("--params-file").arg(p);
@@ -125,74 +89,43 @@ pub fn run(a: LaunchArgs) -> CliResult {
         for (from, to) in &n.remaps {
             cmd.args(["-r", &format!("{from}:={to}")]);
         }
-        cmd.args(&n.args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
+        cmd.args(&n.args);
         if let Some(d) = a.domain_id {
             cmd.env("ROS_DOMAIN_ID", d.to_string());
         }
-        match cmd.spawn() {
-            Ok(mut c) => {
-                pump(n.name.clone(), c.stdout.take().unwrap(), false);
-                pump(n.name.clone(), c.stderr.take().unwrap(), true);
-                eprintln!(
-                    "[launch] started {} ({}), pid {}",
-                    n.name,
-                    n.executable,
-                    c.id()
-                );
-                children.push((n.name.clone(), c));
-            }
+        match nodes.spawn(&n.name, cmd) {
+            Ok(pid) => eprintln!("[launch] started {} ({}), pid {pid}", n.name, n.executable),
             Err(e) => {
-                STOP.store(true, Ordering::SeqCst);
                 eprintln!("[launch] cannot start {} ({}): {e}", n.name, n.executable);
+                failed = true;
                 break;
             }
         }
     }
 
     // Run until a signal or until a node exits on its own.
-    let mut failed = children.len() < spec.nodes.len();
-    'watch: while !STOP.load(Ordering::SeqCst) {
-        for (name, c) in &mut children {
-            if let Some(status) = c.try_wait().context("wait for a node")? {
-                eprintln!("[launch] {name} exited ({status}); stopping the others");
-                failed = true;
-                break 'watch;
-            }
+    while !failed && !supervise::stop_requested() {
+        if let Some((name, status)) = nodes.poll_exits().into_iter().next() {
+            eprintln!("[launch] {name} exited ({status}); stopping the others");
+            failed = true;
+            break;
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    for (_, c) in &children {
-        unsafe {
-            libc::kill(c.id() as libc::pid_t, libc::SIGINT);
-        }
-    }
-    let deadline = Instant::now() + Duration::from_secs_f64(a.grace_s);
-    for (name, c) in &mut children {
-        let status = loop {
-            if let Some(s) = c.try_wait().context("wait for a node")? {
-                break Some(s);
+    for (name, end) in nodes.stop(Duration::from_secs_f64(a.grace_s)) {
+        match end {
+            Stopped::Exited(s) => {
+                if !s.success() {
+                    failed = true;
+                }
+                eprintln!("[launch] {name} stopped ({s})");
             }
-            if Instant::now() > deadline {
+            Stopped::Killed => {
                 eprintln!("[launch] {name} ignored SIGINT for {} s: killed", a.grace_s);
-                let _ = c.kill();
-                let _ = c.wait();
-                failed = true;
-                break None;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        if let Some(s) = status {
-            if !s.success() {
                 failed = true;
             }
-            eprintln!("[launch] {name} stopped ({s})");
         }
     }
-    // Let the pump threads flush the last lines.
-    std::thread::sleep(Duration::from_millis(100));
     if failed {
         Err(CliError::Failed(anyhow::anyhow!(
             "a node failed or did not stop cleanly"

@@ -5,6 +5,7 @@ mod datasheet;
 mod decode;
 mod error_map;
 mod launch;
+mod supervise;
 mod play;
 mod record;
 mod trajectory;
