@@ -57,6 +57,46 @@ macro_rules! with_msg_type {
                 type $T = haltere_msgs::TwistStamped;
                 $body
             }
+            $crate::MsgType::Odometry => {
+                type $T = haltere_msgs::Odometry;
+                $body
+            }
+            $crate::MsgType::TFMessage => {
+                type $T = haltere_msgs::TFMessage;
+                $body
+            }
+            $crate::MsgType::MarkerArray => {
+                type $T = haltere_msgs::MarkerArray;
+                $body
+            }
+            $crate::MsgType::Twist => {
+                type $T = haltere_msgs::Twist;
+                $body
+            }
+            $crate::MsgType::DiagnosticArray => {
+                type $T = haltere_msgs::DiagnosticArray;
+                $body
+            }
+            $crate::MsgType::DiagnosticStatus => {
+                type $T = haltere_msgs::DiagnosticStatus;
+                $body
+            }
+            $crate::MsgType::NavCommand => {
+                type $T = haltere_msgs::NavCommand;
+                $body
+            }
+            $crate::MsgType::ControlDebug => {
+                type $T = haltere_msgs::ControlDebug;
+                $body
+            }
+            $crate::MsgType::LockstepProgress => {
+                type $T = haltere_msgs::LockstepProgress;
+                $body
+            }
+            $crate::MsgType::HaltereRateCycle => {
+                type $T = haltere_msgs::HaltereRateCycle;
+                $body
+            }
         }
     };
 }

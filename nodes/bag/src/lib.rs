@@ -1,9 +1,11 @@
 //! rosbag2 directories for the haltere topics.
 //!
-//! * DDS-free: [`schema`] (the recordable types and their `ros2msg`
-//!   schemas), [`metadata`] (`metadata.yaml`, version 9), [`writer`]
-//!   ([`BagWriter`]: one MCAP file, profile `ros2`, CDR payloads) and
-//!   [`reader`] ([`read_bag`]).
+//! * DDS-free: [`schema`] (the recordable types, every type of the flight
+//!   graph's topic contract, and their `ros2msg` schemas), [`metadata`]
+//!   (`metadata.yaml`, version 9), [`writer`] ([`BagWriter`]: one MCAP file,
+//!   profile `ros2`, CDR payloads) and [`reader`] ([`read_bag`]). [`cdr`]
+//!   turns a mirror into the payload bytes and back (RustDDS's CDR, the
+//!   only part of this list that links ros2-client).
 //! * Over ros2-client: [`record`] (subscribe topics, store what arrives,
 //!   finish the bag on SIGINT/SIGTERM) and [`play`] (republish a bag with
 //!   its original timing, optionally with `/clock`).
@@ -27,7 +29,7 @@ pub mod record;
 pub mod schema;
 pub mod writer;
 
-mod cdr;
+pub mod cdr;
 
 pub use reader::{read_bag, Bag, BagMessage, BagTopic};
 pub use schema::MsgType;

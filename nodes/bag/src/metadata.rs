@@ -120,4 +120,18 @@ impl Qos {
             avoid_ros_namespace_conventions: false,
         }
     }
+
+    /// What a latched publisher offers (`/arena/markers`): reliable,
+    /// transient-local, keep-last `depth`.
+    pub fn reliable_transient_local(depth: u32) -> Qos {
+        Qos {
+            durability: "transient_local".into(),
+            ..Qos::reliable_volatile(depth)
+        }
+    }
+
+    /// Whether this profile is transient-local.
+    pub fn is_transient_local(&self) -> bool {
+        self.durability == "transient_local"
+    }
 }

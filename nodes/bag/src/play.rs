@@ -3,9 +3,11 @@
 //! publishing `/clock` (`rosgraph_msgs/msg/Clock`) with the bag time.
 //!
 //! Every topic is published with [`haltere_ros::qos::sensor_publisher`]
-//! (reliable, volatile, keep-last 10), which matches rclpy's default and
-//! sensor-data subscribers and the haltere nodes. Topics of a type this
-//! crate has no mirror for are skipped with a warning.
+//! (reliable, volatile, keep-last 100), which matches rclpy's default and
+//! sensor-data subscribers and the haltere nodes; a topic whose recorded
+//! publishers were transient-local (`/arena/markers`) is published reliable
+//! and transient-local, so that a viewer started later still gets it.
+//! Topics of a type this crate has no mirror for are skipped with a warning.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -109,10 +111,17 @@ pub async fn play(
     tokio::spawn(node.spinner().map_err(ros("node spinner"))?.spin());
 
     let qos = haltere_ros::qos::sensor_publisher();
+    let latched = qos
+        .clone()
+        .durability(ros2_client::qos::Durability::TransientLocal)
+        .history(ros2_client::qos::History::KeepLast {
+            depth: crate::record::LATCHED_DEPTH,
+        });
     let mut pubs: Vec<Option<Box<dyn CdrPublisher>>> = Vec::new();
     for t in &bag.topics {
+        let qos = if t.transient_local() { &latched } else { &qos };
         match t.msg_type {
-            Some(ty) => pubs.push(Some(publisher(&mut node, &t.name, ty, &qos)?)),
+            Some(ty) => pubs.push(Some(publisher(&mut node, &t.name, ty, qos)?)),
             None => {
                 eprintln!(
                     "haltere play: skipping {} ({}): no message mirror for this type",

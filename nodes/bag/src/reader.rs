@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::metadata::MetadataFile;
+use crate::metadata::{MetadataFile, Qos};
 use crate::schema::MsgType;
 use crate::writer::BagError;
 
@@ -16,6 +16,27 @@ pub struct BagTopic {
     /// The type, when it is one this crate can publish.
     pub msg_type: Option<MsgType>,
     pub message_count: u64,
+    /// The QoS the recorded publishers offered (`offered_qos_profiles`, from
+    /// `metadata.yaml` or else the MCAP channel); empty when not stored or
+    /// not readable.
+    pub offered_qos: Vec<Qos>,
+}
+
+impl BagTopic {
+    /// Whether the recorded publishers were transient-local (latched).
+    pub fn transient_local(&self) -> bool {
+        self.offered_qos.iter().any(Qos::is_transient_local)
+    }
+}
+
+/// `offered_qos_profiles` as stored: a YAML list (metadata version 9) or a
+/// YAML string holding one (versions 4–8, MCAP channel metadata).
+fn parse_qos(v: &serde_norway::Value) -> Vec<Qos> {
+    match v {
+        serde_norway::Value::String(text) => serde_norway::from_str(text).unwrap_or_default(),
+        serde_norway::Value::Sequence(_) => serde_norway::from_value(v.clone()).unwrap_or_default(),
+        _ => Vec::new(),
+    }
 }
 
 /// One stored message.
@@ -106,6 +127,7 @@ pub fn read_bag(dir: &Path) -> Result<Bag, BagError> {
                 type_name: t.topic_metadata.type_name.clone(),
                 msg_type: MsgType::from_ros_name(&t.topic_metadata.type_name),
                 message_count: t.message_count,
+                offered_qos: parse_qos(&t.topic_metadata.offered_qos_profiles),
             });
         }
     }
@@ -126,11 +148,18 @@ pub fn read_bag(dir: &Path) -> Result<Bag, BagError> {
                         .as_ref()
                         .map(|s| s.name.clone())
                         .unwrap_or_default();
+                    let qos = m
+                        .channel
+                        .metadata
+                        .get("offered_qos_profiles")
+                        .map(|q| parse_qos(&serde_norway::Value::String(q.clone())))
+                        .unwrap_or_default();
                     topics.push(BagTopic {
                         name: m.channel.topic.clone(),
                         msg_type: MsgType::from_ros_name(&type_name),
                         type_name,
                         message_count: 0,
+                        offered_qos: qos,
                     });
                     topics.len() - 1
                 }

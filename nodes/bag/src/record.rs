@@ -5,6 +5,10 @@
 //! Each topic is subscribed best-effort with a keep-last [`RECORDER_DEPTH`]
 //! history: it matches reliable and best-effort
 //! publishers alike, as `ros2 bag record` does by adapting to the offers.
+//! The latched topics ([`LATCHED_TOPICS`], `/arena/markers`, published once
+//! and transient-local) are subscribed reliable and transient-local instead,
+//! so the recorder also gets what was published before it started; such a
+//! subscription matches transient-local publishers only.
 //! A receive-side task per topic re-serialises the typed message (see the
 //! crate docs, "Payload bytes") and hands it to the writer loop, which
 //! stamps nothing itself: the log time is the wall-clock receive time, as in
@@ -33,6 +37,34 @@ pub const DEFAULT_TOPICS: [&str; 4] = [
     "/haltere/left/afferents",
     "/haltere/right/afferents",
 ];
+
+/// Every default topic of the flight graph (the topic contract in
+/// `docs/ros.md`), each of the type [`MsgType::of_known_topic`] gives.
+pub const GRAPH_TOPICS: [&str; 19] = [
+    "/clock",
+    "/fly/imu/truth",
+    "/fly/odom",
+    "/tf",
+    "/fly/state",
+    "/haltere/left/afferents",
+    "/haltere/right/afferents",
+    "/haltere/left/state",
+    "/haltere/right/state",
+    "/haltere/imu",
+    "/haltere/rate_cycle",
+    "/diagnostics",
+    "/fly/cmd_vel",
+    "/fly/nav_command",
+    "/fly/control_debug",
+    "/fly/wrench",
+    "/arena/markers",
+    "/lockstep/haltere_sensing",
+    "/lockstep/rate_decoding",
+];
+
+/// Topics published once, reliable and transient-local (latched), recorded
+/// with a reliable transient-local subscription.
+pub const LATCHED_TOPICS: [&str; 1] = ["/arena/markers"];
 
 /// What to record.
 #[derive(Debug, Clone)]
@@ -80,11 +112,44 @@ pub fn parse_topic_arg(arg: &str) -> Result<(String, MsgType), String> {
 /// recording process (a busy machine) does not overwrite unread samples.
 pub const RECORDER_DEPTH: usize = 1000;
 
-/// [`haltere_ros::qos::sensor_subscription`] with a [`RECORDER_DEPTH`] history.
-fn recorder_qos() -> ros2_client::QosProfile {
-    haltere_ros::qos::sensor_subscription().history(ros2_client::qos::History::KeepLast {
+/// Depth of the latched topics' histories (recorder and player).
+pub const LATCHED_DEPTH: usize = 10;
+
+/// Whether `topic` is one of the [`LATCHED_TOPICS`].
+pub fn is_latched(topic: &str) -> bool {
+    LATCHED_TOPICS.contains(&topic)
+}
+
+/// The recorder's subscription QoS for `topic`:
+/// [`haltere_ros::qos::sensor_subscription`] with a [`RECORDER_DEPTH`]
+/// history, or reliable transient-local keep-last [`LATCHED_DEPTH`] for a
+/// latched topic.
+pub fn recorder_qos(topic: &str) -> ros2_client::QosProfile {
+    use ros2_client::qos::{Durability, History, Reliability};
+    if is_latched(topic) {
+        return ros2_client::QosProfile::subscription_default()
+            .reliability(Reliability::Reliable {
+                when_full: ros2_client::qos::WhenFull::DEFAULT,
+            })
+            .durability(Durability::TransientLocal)
+            .history(History::KeepLast {
+                depth: LATCHED_DEPTH,
+            });
+    }
+    haltere_ros::qos::sensor_subscription().history(History::KeepLast {
         depth: RECORDER_DEPTH,
     })
+}
+
+/// The QoS stored as "offered" for `topic` in the bag (what `ros2 bag play`
+/// and [`crate::play`] offer again): the publishers' preset, or reliable
+/// transient-local for a latched topic.
+pub fn offered_qos(topic: &str) -> Qos {
+    if is_latched(topic) {
+        Qos::reliable_transient_local(LATCHED_DEPTH as u32)
+    } else {
+        Qos::reliable_volatile(haltere_ros::qos::SENSOR_PUBLISHER_DEPTH as u32)
+    }
 }
 
 fn now_ns() -> u64 {
@@ -117,7 +182,7 @@ fn subscribe(
         .split_once("/msg/")
         .ok_or_else(|| BagError::Invalid(msg_type.ros_name().into()))?;
     let topic = node
-        .create_topic(&parsed, MessageTypeName::new(pkg, ty), &recorder_qos())
+        .create_topic(&parsed, MessageTypeName::new(pkg, ty), &recorder_qos(name))
         .map_err(ros("create topic"))?;
     with_msg_type!(msg_type, T => {
         let sub = node
@@ -163,13 +228,7 @@ pub async fn record(
 
     let (tx, mut rx) = mpsc::unbounded_channel();
     for (name, ty) in &opts.topics {
-        let id = writer.add_topic(
-            name,
-            *ty,
-            vec![Qos::reliable_volatile(
-                haltere_ros::qos::SENSOR_PUBLISHER_DEPTH as u32,
-            )],
-        )?;
+        let id = writer.add_topic(name, *ty, vec![offered_qos(name)])?;
         subscribe(&mut node, name, *ty, id, tx.clone())?;
     }
     drop(tx);
