@@ -93,10 +93,12 @@ impl Pose {
     pub fn from_odometry(m: &Odometry) -> Option<Pose> {
         let p = &m.pose.pose;
         let v = &m.twist.twist.linear;
-        if !(p.position.x.is_finite() && p.position.y.is_finite() && p.position.z.is_finite())
-            || !v.is_finite()
-            || !m.twist.twist.angular.is_finite()
-        {
+        let finite = [p.position.x, p.position.y, p.position.z]
+            .iter()
+            .all(|c| c.is_finite())
+            && v.is_finite()
+            && m.twist.twist.angular.is_finite();
+        if !finite {
             return None;
         }
         let attitude = p.orientation.to_attitude_frd_ned()?;

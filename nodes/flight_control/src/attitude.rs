@@ -26,7 +26,7 @@
 //!
 //! # Damping and limits
 //! The rate damping is always per body axis, `D = −K_d ω̂` with `ω̂` from the
-//! selected [`crate::RateFeedback`] (`D = 0` without feedback). Per body axis
+//! rate input of [`crate::stage::ControlStage`] (`D = 0` without feedback). Per body axis
 //! the commanded torque is
 //! ```text
 //! T_i = T_max,i · tanh((P_i + D_i) / T_max,i)

@@ -1,15 +1,10 @@
-//! Sources of the rate damping signal (Fig. 5-2: "control loop damping is
-//! proportional to the angular rates measured by the halteres").
-//!
-//! A [`RateFeedback`] is advanced once per haltere integration step with the
-//! true body rates at the start, middle and end of the step (the input of
-//! `haltere_sensing::HalterePair::step`) and returns the estimate the
-//! controller should use now, or `None` when there is no active damping.
-//! The haltere pipeline (campaniform encoding and spike decoding, Ch. 4)
-//! implements this trait in the `flight_sim` crate.
+//! The rate damping signal (Fig. 5-2: "control loop damping is proportional
+//! to the angular rates measured by the halteres"): a body-rate estimate with
+//! what each haltere measured. Where it comes from (the haltere gyro, truth,
+//! none) is the control stage's rate input (`crate::stage`).
 
 use haltere_frames::haltere::HalterePairFrames;
-use haltere_frames::{BodyFrd, BodyRates};
+use haltere_frames::BodyFrd;
 use serde::{Deserialize, Serialize};
 
 /// A body-rate estimate with what each haltere measured.
@@ -38,51 +33,5 @@ impl RateEstimate {
             left: [c.x, c.z],
             span_s: [f64::NAN; 2],
         }
-    }
-}
-
-/// A rate-feedback source (truth, none, halteres).
-pub trait RateFeedback: Send {
-    /// Short name (`"truth"`, `"none"`, `"haltere"`).
-    fn name(&self) -> &'static str;
-    /// Advances by one integration step with the true rates at its start,
-    /// middle and end; returns the estimate to use from the end of the step.
-    fn step(&mut self, rates: &[BodyRates; 3]) -> Option<RateEstimate>;
-}
-
-/// Perfect gyros: the true rates at the end of the step.
-#[derive(Debug, Clone)]
-pub struct TruthFeedback {
-    frames: HalterePairFrames,
-}
-
-impl TruthFeedback {
-    /// `alpha`: haltere setback (only used to fill the per-side components).
-    pub fn new(alpha: f64) -> Self {
-        Self {
-            frames: HalterePairFrames::new(alpha),
-        }
-    }
-}
-
-impl RateFeedback for TruthFeedback {
-    fn name(&self) -> &'static str {
-        "truth"
-    }
-    fn step(&mut self, rates: &[BodyRates; 3]) -> Option<RateEstimate> {
-        Some(RateEstimate::exact(&rates[2].w, &self.frames))
-    }
-}
-
-/// No active damping (halteres ablated): only aerodynamic damping remains.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct NoFeedback;
-
-impl RateFeedback for NoFeedback {
-    fn name(&self) -> &'static str {
-        "none"
-    }
-    fn step(&mut self, _rates: &[BodyRates; 3]) -> Option<RateEstimate> {
-        None
     }
 }

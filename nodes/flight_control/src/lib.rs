@@ -1,7 +1,8 @@
 //! Flight control of the simulated fly (dissertation Ch. 5).
 //!
-//! * [`feedback`]: where the rate damping comes from ([`RateFeedback`]: true
-//!   rates, none, or a haltere pipeline implemented elsewhere).
+//! * [`feedback`]: the rate estimate behind the damping ([`RateEstimate`]).
+//! * [`stage`]: the control stage of the loop (odometry, command and rate
+//!   Imu in; wrench out), as the `flight_control` node and `flight_sim` run it.
 //! * [`attitude`]: the PD attitude controller of §5.2.3 / Fig. 5-2 with tanh
 //!   torque limits, skid-to-turn and the saccadic bank-to-turn with desired or
 //!   actual roll (Figs. 5-11, 5-12) and the held avoidance heading
@@ -27,4 +28,4 @@ pub use allocation::{AllocationMode, WingCommand, WingGeometry};
 pub use attitude::{
     AttitudeController, ControlOutput, ControlParams, RollSource, SaccadeParams, TurnMode,
 };
-pub use feedback::{NoFeedback, RateEstimate, RateFeedback, TruthFeedback};
+pub use feedback::RateEstimate;

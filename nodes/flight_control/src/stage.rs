@@ -239,7 +239,7 @@ impl ControlStage {
     pub fn set_twist(&mut self, m: &Twist, t_ns: i64) -> Result<(), InputRejected> {
         finite("linear", &m.linear)?;
         finite("angular", &m.angular)?;
-        self.twist = Some((m.clone(), t_ns));
+        self.twist = Some((*m, t_ns));
         Ok(())
     }
 

@@ -165,7 +165,7 @@ impl FlightRecorder {
                 next_cycle += 1;
             }
             let on_grid = t_ns % self.period_ns == 0
-                && (t_ns / self.period_ns) as u64 % self.record_every == 0;
+                && ((t_ns / self.period_ns) as u64).is_multiple_of(self.record_every);
             if on_grid && s.debug.is_some() {
                 samples.extend(self.sample(t_ns, s, haltere));
             }

@@ -244,14 +244,14 @@ impl LoopParams {
             },
             sensing: SensingParams {
                 haltere: cfg.haltere,
-                campaniform: cfg.campaniform.clone(),
+                campaniform: cfg.campaniform,
                 stream: StreamParams::default(),
                 include_deflection: cfg.decoder != DecoderKind::Campaniform,
                 ..SensingParams::default()
             },
             decoding: DecodingParams {
                 haltere: cfg.haltere,
-                campaniform: cfg.campaniform.clone(),
+                campaniform: cfg.campaniform,
                 decoder: cfg.decoder,
                 ..DecodingParams::default()
             },
@@ -336,8 +336,7 @@ impl ClosedLoop {
         let halteres = if halteres || p.feedback == FeedbackMode::Haltere {
             Some((
                 SensingStage::new(p.sensing.clone()).map_err(|e| e.within("sensing"))?,
-                DecodingStage::new(p.decoding.clone(), cal.clone())
-                    .map_err(|e| e.within("decoding"))?,
+                DecodingStage::new(p.decoding.clone(), *cal).map_err(|e| e.within("decoding"))?,
             ))
         } else {
             None
@@ -407,6 +406,13 @@ impl ClosedLoop {
     }
 }
 
+/// Exchange steps per recorded sample (`record_interval_s` on the exchange
+/// grid of `period_ns`, at least 1); `haltere fly --graph` records with the same.
+pub fn record_every(cfg: &SimConfig, period_ns: i64) -> u64 {
+    let period_s = period_ns as f64 * 1e-9;
+    ((cfg.record_interval_s / period_s).round() as u64).max(1)
+}
+
 /// Runs one flight with precomputed haltere calibration constants.
 pub fn fly_with_calibration(
     scenario: &Scenario,
@@ -416,9 +422,7 @@ pub fn fly_with_calibration(
     let p = LoopParams::from_config(cfg)?;
     let mut lp = ClosedLoop::new(&p, scenario, &cal.0, cfg.monitor_halteres)?;
     let period_ns = p.plant.exchange_period_ns();
-    let period_s = period_ns as f64 * 1e-9;
-    let record_every = ((cfg.record_interval_s / period_s).round() as u64).max(1);
-    let mut rec = FlightRecorder::new(scenario.clone(), period_ns, record_every);
+    let mut rec = FlightRecorder::new(scenario.clone(), period_ns, record_every(cfg, period_ns));
     loop {
         match lp.step(&mut rec) {
             Ok(None) => {}
