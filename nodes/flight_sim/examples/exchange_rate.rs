@@ -30,7 +30,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         let r = run_campaign(&spec, &|| {})?;
         for m in &r.modes {
-            let (s, t, e) = (&m.success, &m.time_to_target_s, &m.haltere_relative_error_dynamic);
+            let (s, t, e) = (
+                &m.success,
+                &m.time_to_target_s,
+                &m.haltere_relative_error_dynamic,
+            );
             println!(
                 "{hz:>5} Hz  {:<8} success {:5.1} % [{:.1}, {:.1}]  T {:.2} s [{:.2}, {:.2}]  rate error {:.3} [{:.3}, {:.3}]",
                 m.feedback.name(),
