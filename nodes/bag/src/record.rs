@@ -38,8 +38,9 @@ pub const DEFAULT_TOPICS: [&str; 4] = [
     "/haltere/right/afferents",
 ];
 
-/// Every default topic of the flight graph (the topic contract in
-/// `docs/ros.md`), each of the type [`MsgType::of_known_topic`] gives.
+/// Every default topic of the flight graph (the topic table of
+/// `docs/lockstep.md`, plus `/diagnostics` and the haltere state topics),
+/// each of the type [`MsgType::of_known_topic`] gives.
 pub const GRAPH_TOPICS: [&str; 19] = [
     "/clock",
     "/fly/imu/truth",

@@ -97,8 +97,9 @@ impl MsgType {
         MsgType::ALL.into_iter().find(|t| t.ros_name() == full)
     }
 
-    /// The type of a default topic of the flight graph (the topic contract
-    /// in `docs/ros.md`), if it is one.
+    /// The type of a default topic of the flight graph (the topic table of
+    /// `docs/lockstep.md`, plus `/diagnostics` and the haltere state
+    /// topics), if it is one.
     pub fn of_known_topic(topic: &str) -> Option<MsgType> {
         Some(match topic {
             "/fly/imu/truth" | "/haltere/imu" => MsgType::Imu,
