@@ -141,3 +141,79 @@ pub fn parse_vec3(s: &str) -> Result<Vector3<f64>, String> {
     }
     Ok(Vector3::from(v))
 }
+
+/// The haltere and field settings of a dissertation chapter.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq)]
+pub enum ChapterArg {
+    /// Ch. 4 (§4.2): f_h = 200 Hz, f_n = 400 Hz, ζ = 1, dt = 5e-5 s, thresholds over (0, 1 mrad]
+    #[value(name = "4")]
+    Four,
+    /// Ch. 5 (§5.3.3, the flights): f_h = 150 Hz, f_n = 300 Hz, ζ = 1, dt = 5e-5 s, thresholds over (0, 12.5 mrad]
+    #[value(name = "5")]
+    Five,
+}
+
+impl ChapterArg {
+    /// `p` and `f` with this chapter's f_h, f_n, ζ, dt and θmax; the other
+    /// settings (stroke, setback, sensilla, polarity, …) are kept.
+    pub fn apply(
+        self,
+        p: HaltereParams,
+        f: haltere_sensing::campaniform::CampaniformParams,
+    ) -> (
+        HaltereParams,
+        haltere_sensing::campaniform::CampaniformParams,
+    ) {
+        let (hp, fp) = match self {
+            ChapterArg::Four => (HaltereParams::default(), Default::default()),
+            ChapterArg::Five => (
+                flight_sim::sensing::chapter5_haltere_params(),
+                flight_sim::sensing::chapter5_campaniform_params(),
+            ),
+        };
+        (
+            HaltereParams {
+                beat_freq_hz: hp.beat_freq_hz,
+                natural_freq_hz: hp.natural_freq_hz,
+                damping_ratio: hp.damping_ratio,
+                dt: hp.dt,
+                ..p
+            },
+            haltere_sensing::campaniform::CampaniformParams {
+                threshold_max: fp.threshold_max,
+                ..f
+            },
+        )
+    }
+}
+
+/// The help text of `--chapter`.
+pub const CHAPTER_HELP: &str =
+    "Haltere and field of a chapter: 4 (f_h 200 Hz, f_n 400 Hz, ζ 1, θmax 1 mrad) \
+or 5 (f_h 150 Hz, f_n 300 Hz, ζ 1, θmax 12.5 mrad: the Ch. 5 flights); overrides --beat-freq-hz, \
+--natural-freq-hz, --damping, --dt and --threshold-max";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `--chapter 5` is the preset of the Ch. 5 flights (`flight_sim::sensing`),
+    /// the one `rate_decoding`'s tests of the calibrated decoder spell out.
+    #[test]
+    fn chapter_presets_are_the_chapters_settings() {
+        let (p, f) = ChapterArg::Five.apply(HaltereParams::default(), Default::default());
+        assert_eq!(
+            (p.beat_freq_hz, p.natural_freq_hz, p.damping_ratio, p.dt),
+            (150.0, 300.0, 1.0, 5e-5)
+        );
+        assert_eq!(
+            (f.count, f.threshold_min, f.threshold_max),
+            (110, 0.0, 0.0125)
+        );
+        assert_eq!(p, flight_sim::sensing::chapter5_haltere_params());
+        assert_eq!(f, flight_sim::sensing::chapter5_campaniform_params());
+        let (p, f) = ChapterArg::Four.apply(p, f);
+        assert_eq!(p, HaltereParams::default());
+        assert_eq!(f, Default::default());
+    }
+}

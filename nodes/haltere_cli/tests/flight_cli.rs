@@ -533,3 +533,46 @@ fn bad_flight_input_exits_2_and_names_the_field() {
     // Nothing was flown.
     assert!(!out.join("summary.json").exists());
 }
+
+/// `--decoder` reaches the haltere pipeline of `fly` and `campaign`: the
+/// calibrated decoder keeps the cycle-aligned rate error of §5.4 below 0.10
+/// on the first two campaign arenas (the printed decoder: about 0.3).
+#[test]
+fn fly_and_campaign_take_the_decoder() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fly");
+    let o = haltere(&[
+        "fly",
+        "--seed",
+        "2",
+        "--duration",
+        "0.5",
+        "--decoder",
+        "calibrated",
+        "--out",
+        s(&out),
+    ]);
+    assert_ok(&o, "fly --decoder calibrated");
+    assert_eq!(read_json(&out.join("run.json"))["decoder"], "calibrated");
+    let json = dir.path().join("campaign.json");
+    let o = haltere(&[
+        "campaign",
+        "--arenas",
+        "2",
+        "--modes",
+        "haltere",
+        "--decoder",
+        "calibrated",
+        "--json",
+        s(&json),
+    ]);
+    assert_ok(&o, "campaign --decoder calibrated");
+    let v = read_json(&json);
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    for r in runs {
+        assert_eq!(r["outcome"], "reached_target", "{r}");
+        let e = r["haltere_relative_error_dynamic"].as_f64().unwrap();
+        assert!(e > 0.0 && e < 0.10, "{e}");
+    }
+}

@@ -539,6 +539,43 @@ impl CalibratedTables {
     pub fn stroke(&self) -> StrokeForm {
         self.haltere.stroke
     }
+
+    /// What the tables are, without their numbers (for reports).
+    pub fn summary(&self) -> CalibratedSummary {
+        let s = &self.sides[0];
+        CalibratedSummary {
+            decoder: "calibrated",
+            haltere: self.haltere,
+            sensilla: self.sensilla,
+            threshold_min: self.threshold_min,
+            threshold_max: self.threshold_max,
+            full_scale: self.full_scale,
+            grid_nodes: [s.omega1.nodes, s.omega2.nodes, s.omega3.nodes],
+            grid_half_width: [
+                s.omega1.half_width,
+                s.omega2.half_width,
+                s.omega3.half_width,
+            ],
+            timing_scale: self.timing_scale,
+        }
+    }
+}
+
+/// [`CalibratedTables::summary`]: the settings and the grid, not the table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CalibratedSummary {
+    pub decoder: &'static str,
+    pub haltere: HaltereParams,
+    pub sensilla: usize,
+    pub threshold_min: f64,
+    pub threshold_max: f64,
+    /// `[roll, pitch, yaw]`, rad/s.
+    pub full_scale: [f64; 3],
+    /// Nodes along (Ω1, Ω2, Ω3).
+    pub grid_nodes: [usize; 3],
+    /// Half-widths along (Ω1, Ω2, Ω3), rad/s.
+    pub grid_half_width: [f64; 3],
+    pub timing_scale: f64,
 }
 
 static INTERNED: Mutex<Vec<&'static CalibratedTables>> = Mutex::new(Vec::new());
@@ -760,12 +797,12 @@ pub fn calibrate_calibrated(
     spec.validate()?;
     params.validate()?;
     field.validate()?;
-    if field.stochastic.is_some() {
-        return Err(FieldError::new(
-            "stochastic",
-            "the calibrated decoder is calibrated on the deterministic threshold grid; calibrate without threshold noise",
-        ));
-    }
+    // Calibrated on the nominal, even threshold grid: threshold noise is what
+    // the decoder meets in use, not what it is built from.
+    let field = &CampaniformParams {
+        stochastic: None,
+        ..*field
+    };
     let fs = full_scale(params, field)?;
     let (s, c) = params.setback_alpha.sin_cos();
     let r = spec.range;
@@ -886,5 +923,94 @@ impl SideDecoder for CalibratedSideDecoder {
 
     fn clear(&mut self) {
         self.moments = CycleMoments::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_axis_maps_nodes_and_back() {
+        for stretch in [0.0, 2.0] {
+            let a = GridAxis::new(5.0, 41, stretch);
+            assert_eq!(a.value(0), -5.0);
+            assert!((a.value(40) - 5.0).abs() < 1e-12);
+            assert!(a.value(20).abs() < 1e-12);
+            for i in 0..40 {
+                assert!(a.value(i + 1) > a.value(i));
+                let x = a.value_at(i as f64 + 0.3);
+                let (c, t) = a.locate(x);
+                assert_eq!(c, i);
+                assert!((t - 0.3).abs() < 1e-9, "{stretch} {i} {t}");
+            }
+            // Clamped outside.
+            assert_eq!(a.locate(9.0), (39, 1.0));
+            assert_eq!(a.locate(-9.0), (0, 0.0));
+        }
+        // The stretch puts nodes closer near zero than at the ends.
+        let a = GridAxis::new(5.0, 41, 2.0);
+        assert!(a.value(21) - a.value(20) < 0.5 * (a.value(40) - a.value(39)));
+    }
+
+    #[test]
+    fn moments_give_count_phase_and_spread() {
+        let mut m = CycleMoments::default();
+        // 3 spikes at u = 0.25 and 1 at u = 0.75 of the upstroke; none down.
+        m.add(3, 0.25 * PI);
+        m.add(1, 0.75 * PI);
+        m.add(0, 1.5 * PI);
+        let f = m.features(2.0);
+        assert_eq!(f[0], 4.0);
+        assert_eq!(f[1], 0.0);
+        assert!((f[2] - 2.0 * 1.5).abs() < 1e-12); // k Σ n u
+                                                   // k √(R Σ n u² − (Σ n u)²) = 2 √(4·0.75 − 2.25) = 2 √0.75
+        assert!((f[4] - 2.0 * 0.75f64.sqrt()).abs() < 1e-12);
+        assert_eq!([f[3], f[5]], [0.0, 0.0]);
+    }
+
+    /// A table whose features are affine in (Ω1, Ω2, Ω3): the bilinear
+    /// interpolant is exact, so the inversion must return the input.
+    #[test]
+    fn inversion_of_an_affine_map_is_exact() {
+        let axis = |n| GridAxis::new(4.0, n, 0.0);
+        let (a1, a3, a2) = (axis(9), axis(11), GridAxis::new(2.0, 3, 0.0));
+        let f = |o1: f64, o2: f64, o3: f64| -> Features {
+            [
+                3.0 * o1 + o3 + 20.0,
+                -o1 + 2.0 * o3 + 20.0,
+                o1 - o3 + 0.5 * o2,
+                0.5 * o1,
+                o3,
+                0.0,
+            ]
+        };
+        let mut features = Vec::new();
+        for k in 0..a2.nodes {
+            for i in 0..a1.nodes {
+                for j in 0..a3.nodes {
+                    features.push(f(a1.value(i), a2.value(k), a3.value(j)));
+                }
+            }
+        }
+        let t = SideTable {
+            omega1: a1,
+            omega3: a3,
+            omega2: a2,
+            features,
+        };
+        t.validate().unwrap();
+        for (o1, o2, o3) in [(0.3, 0.0, -1.7), (-3.9, 1.3, 2.2), (1.05, -0.4, 0.0)] {
+            let inv = t.invert(&f(o1, o2, o3), o2, None);
+            assert!((inv.omega1 - o1).abs() < 1e-9, "{inv:?}");
+            assert!((inv.omega3 - o3).abs() < 1e-9, "{inv:?}");
+            assert!(inv.residual < 1e-15);
+            // A refinement around the solution node agrees.
+            let again = t.invert(&f(o1, o2, o3), o2, Some(inv.node));
+            assert!((again.omega1 - o1).abs() < 1e-9 && (again.omega3 - o3).abs() < 1e-9);
+        }
+        // Beyond the grid the decoder saturates at its edge.
+        let inv = t.invert(&f(9.0, 0.0, 0.0), 0.0, None);
+        assert!((inv.omega1 - 4.0).abs() < 1e-9, "{inv:?}");
     }
 }

@@ -1,6 +1,7 @@
 //! `haltere campaign`: N random arenas flown with each feedback mode, in
 //! parallel, with success rates and confidence intervals, and histograms.
 
+use super::decode::DecoderArg;
 use super::fly::{FeedbackArg, FlightOptions};
 use crate::output::{write_json, CliError, CliResult};
 use crate::plot::{histograms, Axes, PALETTE};
@@ -30,6 +31,10 @@ pub struct CampaignArgs {
     pub figures: Option<PathBuf>,
     #[arg(long, default_value_t = 5, hide = true)]
     pub plant_substeps: u32,
+    /// Rate decoder of the haltere mode (and of the monitor in the others): campaniform (the
+    /// printed (4-6)/(4-7), default), calibrated, midstroke or demod
+    #[arg(long, value_enum)]
+    pub decoder: Option<DecoderArg>,
 }
 
 pub fn run(a: CampaignArgs) -> CliResult {
@@ -47,6 +52,7 @@ pub fn run(a: CampaignArgs) -> CliResult {
         species: None,
         duration: None,
         plant_substeps: a.plant_substeps,
+        decoder: a.decoder,
     };
     let (_, config) = opts.load()?;
     let modes: Vec<FeedbackMode> = if a.modes.is_empty() {
@@ -149,6 +155,20 @@ pub fn run(a: CampaignArgs) -> CliResult {
             m.time_to_target_s.mean,
             m.time_to_target_s.ci95[0],
             m.time_to_target_s.ci95[1],
+        );
+    }
+    if let Some(h) = report
+        .modes
+        .iter()
+        .find(|m| m.feedback == FeedbackMode::Haltere)
+    {
+        let e = &h.haltere_relative_error_dynamic;
+        eprintln!(
+            "haltere rate error ({} decoder, cycle-aligned, |ω| > 50 °/s): {:.3} [{:.3}, {:.3}]",
+            spec.config.decoder.name(),
+            e.mean,
+            e.ci95[0],
+            e.ci95[1]
         );
     }
     eprintln!(

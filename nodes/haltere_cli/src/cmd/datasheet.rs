@@ -1,14 +1,13 @@
 //! `haltere datasheet`: a MEMS-style gyro datasheet of the haltere pair for
 //! each decoder, every number measured by `rate_decoding::datasheet`.
 
-use super::decode::{field_usage, DecoderArg, FieldArgs};
-use crate::args::HaltereArgs;
+use super::decode::{calibration_report, field_usage, settings, DecoderArg, FieldArgs};
+use crate::args::{ChapterArg, HaltereArgs, CHAPTER_HELP};
 use crate::output::{write_json, CliResult};
 use crate::plot::{stacked_line_charts, Axes, Series, PALETTE};
 use anyhow::Context;
 use clap::Args;
 use haltere_sensing::campaniform::{Redraw, StochasticThresholds, ThresholdNoise};
-use haltere_sensing::Model;
 use rate_decoding::datasheet::{compute, Datasheet, DatasheetSpec};
 use rate_decoding::DecoderKind;
 use std::fmt::Write as _;
@@ -16,9 +15,11 @@ use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct DatasheetArgs {
-    /// Decoders to characterise (repeatable; default: all three)
+    /// Decoders to characterise (repeatable; default: all four)
     #[arg(long, value_enum)]
     pub decoder: Vec<DecoderArg>,
+    #[arg(long, value_enum, help = CHAPTER_HELP)]
+    pub chapter: Option<ChapterArg>,
     /// Output directory: datasheet.md, datasheet.json and PNG plots
     #[arg(long, default_value = "out/datasheet")]
     pub out: PathBuf,
@@ -34,8 +35,7 @@ pub struct DatasheetArgs {
 const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
 
 pub fn run_cmd(a: DatasheetArgs) -> CliResult {
-    let params = a.haltere.params(Model::Nonlinear)?;
-    let field = a.field.params()?;
+    let (params, field) = settings(&a.haltere, &a.field, a.chapter)?;
     let spec = DatasheetSpec::default();
     let kinds: Vec<DecoderKind> = if a.decoder.is_empty() {
         DecoderKind::ALL.to_vec()
@@ -248,7 +248,17 @@ pub fn run_cmd(a: DatasheetArgs) -> CliResult {
     }
     let md_path = a.out.join("datasheet.md");
     std::fs::write(&md_path, md).with_context(|| format!("writing {}", md_path.display()))?;
-    write_json(&a.out.join("datasheet.json"), &sheets)?;
+    // The calibrated decoder's table is the calibration file's business
+    // (`haltere calibrate`); the datasheet keeps its settings and grid.
+    let json: Vec<serde_json::Value> = sheets
+        .iter()
+        .map(|s| {
+            let mut v = serde_json::to_value(s).unwrap_or_default();
+            v["calibration"] = calibration_report(&s.calibration);
+            v
+        })
+        .collect();
+    write_json(&a.out.join("datasheet.json"), &json)?;
     println!(
         "wrote {} (and datasheet.json, PNG plots)",
         md_path.display()

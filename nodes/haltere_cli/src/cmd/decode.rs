@@ -1,7 +1,7 @@
 //! `haltere decode`: the Ch. 4 sensing chain on a body-rate history,
 //! Figs. 4-4, 4-6, 4-7 and 4-8, with tracking metrics as JSON.
 
-use crate::args::{usage, HaltereArgs};
+use crate::args::{usage, ChapterArg, HaltereArgs, CHAPTER_HELP};
 use crate::output::{write_json, CliError, CliResult};
 use crate::plot::{stacked_line_charts, Axes, Series, PALETTE};
 use clap::{Args, ValueEnum};
@@ -11,6 +11,9 @@ use haltere_sensing::campaniform::{
     CampaniformParams, Redraw, StochasticThresholds, TensionPolarity, ThresholdNoise,
 };
 use haltere_sensing::{HaltereParams, Model, StrokeForm};
+use indicatif::{ProgressBar, ProgressStyle};
+use rate_decoding::accuracy::{evaluate, ConstantRateReport, ConstantRateSpec};
+use rate_decoding::calibrated::full_scale;
 use rate_decoding::metrics::{body_metrics, AxisMetrics, Output};
 use rate_decoding::rates_csv::RateTable;
 use rate_decoding::sim::{run, Ch4Case, RateSource, Run};
@@ -20,12 +23,15 @@ use std::path::{Path, PathBuf};
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq)]
 pub enum DecoderArg {
-    /// Campaniform spikes, eqs. (4-6)/(4-7), yaw sign from spike phase
+    /// The dissertation's spike decoder as printed, eqs. (4-6)/(4-7), yaw sign from spike phase (alias: printed)
+    #[value(alias = "printed")]
     Campaniform,
     /// Ideal continuous mid-stroke decoder of Ch. 3
     Midstroke,
     /// Frequency demodulation at ωh and 2ωh (Wu and Wood)
     Demod,
+    /// The same spikes through an inverse map calibrated on combined rates (docs/chapter4.md)
+    Calibrated,
 }
 
 impl From<DecoderArg> for DecoderKind {
@@ -34,8 +40,47 @@ impl From<DecoderArg> for DecoderKind {
             DecoderArg::Campaniform => DecoderKind::Campaniform,
             DecoderArg::Midstroke => DecoderKind::Midstroke,
             DecoderArg::Demod => DecoderKind::Demod,
+            DecoderArg::Calibrated => DecoderKind::Calibrated,
         }
     }
+}
+
+/// The calibration of `kind`: read from `file` (refused when it was made
+/// for other haltere or field settings), or computed.
+pub fn load_or_calibrate(
+    kind: DecoderKind,
+    file: Option<&Path>,
+    params: &HaltereParams,
+    field: &CampaniformParams,
+) -> Result<Calibration, CliError> {
+    let Some(path) = file else {
+        return calibrate(kind, params, field, &CalibrationSpec::default()).map_err(field_usage);
+    };
+    let cal = Calibration::from_json_file(path)
+        .map_err(|e| CliError::Usage(format!("invalid value for --calibration: {e}")))?;
+    let check = match &cal {
+        Calibration::Calibrated(c) => c.tables().check_matches(params, Some(field)),
+        _ => build_decoder(params, &cal, None).map(|_| ()),
+    };
+    check.map_err(|e| {
+        CliError::Usage(format!(
+            "invalid value for --calibration: {} ({}: {})",
+            path.display(),
+            e.field,
+            e.reason
+        ))
+    })?;
+    Ok(cal)
+}
+
+/// A calibration for a report: the constants, or for the calibrated decoder
+/// its settings and grid (its table is the calibration file's business).
+pub fn calibration_report(cal: &Calibration) -> serde_json::Value {
+    match cal {
+        Calibration::Calibrated(c) => serde_json::to_value(c.tables().summary()),
+        other => serde_json::to_value(other),
+    }
+    .unwrap_or(serde_json::Value::Null)
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq)]
@@ -126,7 +171,7 @@ pub fn field_usage(e: FieldError) -> CliError {
 }
 
 #[derive(Args, Debug)]
-#[command(group(clap::ArgGroup::new("input").args(["case", "body_rates"])))]
+#[command(group(clap::ArgGroup::new("input").args(["case", "body_rates", "constant_rates"])))]
 pub struct DecodeArgs {
     /// Built-in body-rate case (default when --body-rates is not given)
     #[arg(long, value_enum)]
@@ -134,9 +179,30 @@ pub struct DecodeArgs {
     /// Body rates from CSV with columns t,roll,pitch,yaw (s, rad/s, FRD body axes)
     #[arg(long)]
     pub body_rates: Option<PathBuf>,
+    /// Held-out constant combined body rates instead of a history: per-axis error statistics of
+    /// the decoder beside the printed (4-6)/(4-7) and the mid-stroke decoder (JSON; no figures)
+    #[arg(long)]
+    pub constant_rates: bool,
+    /// With --constant-rates: number of random rates (random directions)
+    #[arg(long, default_value_t = 400)]
+    pub samples: usize,
+    /// With --constant-rates: seed of the random rates
+    #[arg(long, default_value_t = 1)]
+    pub rate_seed: u64,
+    /// With --constant-rates: the largest axis of a rate, as a fraction of its own full scale, is
+    /// drawn uniformly from --min-fraction to --max-fraction
+    #[arg(long, default_value_t = 0.8, allow_negative_numbers = true)]
+    pub max_fraction: f64,
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub min_fraction: f64,
     /// Decoder
     #[arg(long, value_enum, default_value_t = DecoderArg::Campaniform)]
     pub decoder: DecoderArg,
+    /// Calibration file (JSON from `haltere calibrate`) instead of calibrating; its decoder is used
+    #[arg(long, conflicts_with = "decoder")]
+    pub calibration: Option<PathBuf>,
+    #[arg(long, value_enum, help = CHAPTER_HELP)]
+    pub chapter: Option<ChapterArg>,
     /// Muscle time constant of §5.3.3, s (default: one stroke period)
     #[arg(long, allow_negative_numbers = true)]
     pub muscle_tau: Option<f64>,
@@ -188,12 +254,27 @@ struct DecodeJson<'a> {
     /// Before the muscle filter.
     metrics_unfiltered: AxesJson,
     field: &'a CampaniformParams,
-    calibration: &'a Calibration,
+    calibration: serde_json::Value,
+}
+
+/// The haltere and field of the command line, with `--chapter` applied.
+pub fn settings(
+    haltere: &HaltereArgs,
+    field: &FieldArgs,
+    chapter: Option<ChapterArg>,
+) -> Result<(HaltereParams, CampaniformParams), CliError> {
+    let (p, f) = (haltere.params(Model::Nonlinear)?, field.params()?);
+    Ok(match chapter {
+        Some(c) => c.apply(p, f),
+        None => (p, f),
+    })
 }
 
 pub fn run_cmd(a: DecodeArgs) -> CliResult {
-    let params = a.haltere.params(Model::Nonlinear)?;
-    let field = a.field.params()?;
+    let (params, field) = settings(&a.haltere, &a.field, a.chapter)?;
+    if a.constant_rates {
+        return constant_rates(&a, &params, &field);
+    }
     let (source, input, default_duration): (Box<dyn RateSource>, String, f64) = match &a.body_rates
     {
         Some(path) => {
@@ -209,8 +290,8 @@ pub fn run_cmd(a: DecodeArgs) -> CliResult {
             "invalid value for --duration: must be finite and > 0 s, got {duration}"
         )));
     }
-    let kind: DecoderKind = a.decoder.into();
-    let cal = calibrate(kind, &params, &field, &CalibrationSpec::default()).map_err(field_usage)?;
+    let cal = load_or_calibrate(a.decoder.into(), a.calibration.as_deref(), &params, &field)?;
+    let kind = cal.kind();
     let dec = build_decoder(&params, &cal, a.muscle_tau).map_err(field_usage)?;
     let r = run(&params, &field, dec, source.as_ref(), duration, true).map_err(field_usage)?;
     if r.cycles.is_empty() {
@@ -234,7 +315,7 @@ pub fn run_cmd(a: DecodeArgs) -> CliResult {
             metrics: m.into(),
             metrics_unfiltered: mu.into(),
             field: &field,
-            calibration: &cal,
+            calibration: calibration_report(&cal),
         },
     )?;
     let figs = figures(&a.plot_dir, &params, &r, source.as_ref(), kind, &input)?;
@@ -254,6 +335,99 @@ pub fn run_cmd(a: DecodeArgs) -> CliResult {
         );
     }
     println!("wrote {} and {}", a.json.display(), figs.join(", "));
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct ConstantRatesJson<'a> {
+    haltere: &'a HaltereParams,
+    field: &'a CampaniformParams,
+    /// Single-axis full scale [roll, pitch, yaw], rad/s.
+    full_scale: [f64; 3],
+    targets: &'static str,
+    reports: Vec<ConstantRateReport>,
+}
+
+/// `--constant-rates`: the decoder, the printed (4-6)/(4-7) and the ideal
+/// mid-stroke decoder on the same held-out combined rates.
+fn constant_rates(a: &DecodeArgs, params: &HaltereParams, field: &CampaniformParams) -> CliResult {
+    let spec = ConstantRateSpec {
+        samples: a.samples,
+        seed: a.rate_seed,
+        min_fraction: a.min_fraction,
+        max_fraction: a.max_fraction,
+        ..ConstantRateSpec::default()
+    };
+    spec.validate().map_err(|e| {
+        CliError::Usage(format!(
+            "invalid value for --{}: {}",
+            e.field.replace('_', "-"),
+            e.reason
+        ))
+    })?;
+    let fs = full_scale(params, field).map_err(field_usage)?;
+    let first = load_or_calibrate(a.decoder.into(), a.calibration.as_deref(), params, field)?;
+    let mut cals = vec![first];
+    for k in [DecoderKind::Campaniform, DecoderKind::Midstroke] {
+        if cals.iter().all(|c| c.kind() != k) {
+            cals.push(load_or_calibrate(k, None, params, field)?);
+        }
+    }
+    let bar = ProgressBar::new((spec.samples * cals.len()) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rates ({eta} left)")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    let reports = cals
+        .iter()
+        .map(|c| evaluate(params, field, c, fs, &spec, &|| bar.inc(1)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(field_usage)?;
+    bar.finish_and_clear();
+    println!(
+        "{} held-out constant rates, largest axis at {:.0}–{:.0} % of its full scale (±{:.2} / ±{:.2} / ±{:.2} rad/s roll / pitch / yaw), \
+         |W| {:.2}–{:.2} rad/s; per-axis error |Ŵ − W|/|W| over {} cycles, median / 95th percentile (%):",
+        spec.samples,
+        100.0 * spec.min_fraction,
+        100.0 * spec.max_fraction,
+        fs[0],
+        fs[1],
+        fs[2],
+        reports[0].rate_norm_range[0],
+        reports[0].rate_norm_range[1],
+        reports[0].cycles
+    );
+    for r in &reports {
+        let ax = |k: usize| {
+            format!(
+                "{:5.2} / {:5.2}",
+                100.0 * r.axes[k].median,
+                100.0 * r.axes[k].p95
+            )
+        };
+        println!(
+            "  {:12} roll {}   pitch {}   yaw {}   vector {:5.2} / {:5.2}",
+            r.decoder,
+            ax(0),
+            ax(1),
+            ax(2),
+            100.0 * r.vector.median,
+            100.0 * r.vector.p95
+        );
+    }
+    println!("  (targets of issue 11: median < 3 %, 95th percentile < 10 % on every axis)");
+    write_json(
+        &a.json,
+        &ConstantRatesJson {
+            haltere: params,
+            field,
+            full_scale: fs,
+            targets: "median < 3 %, 95th percentile < 10 % of |W| on every axis",
+            reports,
+        },
+    )?;
+    println!("wrote {}", a.json.display());
     Ok(())
 }
 

@@ -13,6 +13,8 @@ use plotters::style::RGBColor;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+use super::decode::DecoderArg;
+
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq)]
 pub enum FeedbackArg {
     /// Both halteres (3-12) with the rate decoder
@@ -95,6 +97,10 @@ pub struct FlightOptions {
     /// Haltere steps (5e-5 s) per plant/control step
     #[arg(long, default_value_t = 5)]
     pub plant_substeps: u32,
+    /// Rate decoder of the haltere feedback (overrides the config file; default: campaniform,
+    /// the printed (4-6)/(4-7))
+    #[arg(long, value_enum)]
+    pub decoder: Option<DecoderArg>,
 }
 
 impl FlightOptions {
@@ -127,6 +133,9 @@ impl FlightOptions {
             plant_substeps: self.plant_substeps,
             ..base
         };
+        if let Some(d) = self.decoder {
+            cfg.decoder = d.into();
+        }
         if let Some(p) = &self.species {
             cfg.species = fly_plant::Species::from_yaml_file(p).map_err(|e| {
                 CliError::Usage(format!("invalid species file {}: {e}", p.display()))
@@ -165,6 +174,8 @@ pub struct FlyArgs {
 struct RunInfo<'a> {
     scenario: &'a str,
     feedback: &'static str,
+    /// Decoder of the haltere pipeline (feedback or monitor).
+    decoder: &'static str,
     allocation: &'static str,
     outcome: &'a flight_sim::Outcome,
     end_time_s: f64,
@@ -184,8 +195,9 @@ pub fn run(a: FlyArgs) -> CliResult {
     write_flight(&a.out, &scenario, &cfg, &flight, wall)?;
     let s = flight.summary();
     eprintln!(
-        "{}: {} after {:.2} s ({} saccades, max |ω| {:.1} rad/s; wall {:.3} s) -> {}",
+        "{} ({} decoder): {} after {:.2} s ({} saccades, max |ω| {:.1} rad/s; wall {:.3} s) -> {}",
         cfg.feedback.name(),
+        cfg.decoder.name(),
         flight.outcome.label(),
         flight.end_time_s,
         s.saccades.count,
@@ -215,6 +227,7 @@ pub fn write_flight(
         &RunInfo {
             scenario: &scenario.name,
             feedback: cfg.feedback.name(),
+            decoder: cfg.decoder.name(),
             allocation: cfg.allocation.name(),
             outcome: &flight.outcome,
             end_time_s: flight.end_time_s,

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+mod calibrate;
 mod compare_models;
 mod datasheet;
 mod decode;
@@ -35,6 +36,8 @@ pub enum Command {
     Play(play::PlayArgs),
     /// Ch. 4 sensing chain: campaniform encoding and rate decoding, Figs. 4-4 and 4-6 to 4-8
     Decode(decode::DecodeArgs),
+    /// Calibrate a rate decoder and write its constants (JSON) for --calibration
+    Calibrate(calibrate::CalibrateArgs),
     /// Haltere gyro datasheet (range, scale factor, linearity, cross-axis, resolution, bandwidth, latency, noise)
     Datasheet(datasheet::DatasheetArgs),
     /// Closed-loop flight through a random obstacle arena (Ch. 5): Figs. 5-3, 5-6 to 5-8, 5-10, summary.json
@@ -64,5 +67,6 @@ pub fn run(command: Command) -> CliResult {
         Command::Play(a) => play::run(a),
         Command::Decode(a) => decode::run_cmd(a),
         Command::Datasheet(a) => datasheet::run_cmd(a),
+        Command::Calibrate(a) => calibrate::run(a),
     }
 }
