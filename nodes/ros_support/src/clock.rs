@@ -6,8 +6,12 @@
 //! `use_sim_time`. [`NodeClock`] subscribes `/clock` with the right type
 //! itself (RustDDS then logs a harmless "Inconsistent topic" error, since the
 //! spinner created the same topic name with the other type).
+//!
+//! A `/clock` that jumps backwards (the plant restarted its scenario) is
+//! counted ([`NodeClock::backward_jumps`]); a node compares the count before
+//! each input and resets its stage when it grew.
 
-use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use futures::StreamExt;
@@ -22,6 +26,7 @@ const NO_CLOCK: i64 = i64::MIN;
 pub struct NodeClock {
     use_sim_time: Arc<AtomicBool>,
     sim_nanos: Arc<AtomicI64>,
+    backward_jumps: Arc<AtomicU64>,
 }
 
 impl NodeClock {
@@ -29,6 +34,7 @@ impl NodeClock {
         Self {
             use_sim_time: Arc::new(AtomicBool::new(use_sim_time)),
             sim_nanos: Arc::new(AtomicI64::new(NO_CLOCK)),
+            backward_jumps: Arc::new(AtomicU64::new(0)),
         }
     }
 
@@ -40,9 +46,19 @@ impl NodeClock {
         self.use_sim_time.store(on, Ordering::Relaxed);
     }
 
-    /// Records a `/clock` sample.
+    /// Records a `/clock` sample (and a backward jump, if it is one).
     pub fn update(&self, t: Time) {
-        self.sim_nanos.store(t.as_nanos(), Ordering::Relaxed);
+        let n = t.as_nanos();
+        let before = self.sim_nanos.swap(n, Ordering::Relaxed);
+        if before != NO_CLOCK && n < before {
+            self.backward_jumps.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// How often `/clock` has jumped backwards since the start (a plant
+    /// reset). Only counted under `use_sim_time`, which subscribes `/clock`.
+    pub fn backward_jumps(&self) -> u64 {
+        self.backward_jumps.load(Ordering::Relaxed)
     }
 
     /// Current node time: the last `/clock` under `use_sim_time` (`None`
@@ -91,6 +107,28 @@ impl NodeClock {
     }
 }
 
+/// Tells a node when `/clock` has jumped backwards since it last asked.
+#[derive(Debug, Clone)]
+pub struct ClockJumps {
+    clock: NodeClock,
+    seen: u64,
+}
+
+impl ClockJumps {
+    pub fn new(clock: &NodeClock) -> Self {
+        Self {
+            seen: clock.backward_jumps(),
+            clock: clock.clone(),
+        }
+    }
+
+    /// Whether `/clock` jumped backwards since the last call (or `new`).
+    pub fn jumped(&mut self) -> bool {
+        let now = self.clock.backward_jumps();
+        std::mem::replace(&mut self.seen, now) != now
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,6 +148,17 @@ mod tests {
                 nanosec: 5
             })
         );
+        assert_eq!(c.backward_jumps(), 0);
+        let mut jumps = ClockJumps::new(&c);
+        c.update(Time {
+            sec: 12,
+            nanosec: 6,
+        });
+        assert!(!jumps.jumped());
+        c.update(Time { sec: 0, nanosec: 0 });
+        assert_eq!(c.backward_jumps(), 1);
+        assert!(jumps.jumped());
+        assert!(!jumps.jumped());
         c.set_use_sim_time(false);
         assert!(c.now().unwrap().sec > 1_600_000_000);
     }

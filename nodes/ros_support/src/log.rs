@@ -81,6 +81,28 @@ impl RateLimited {
     }
 }
 
+/// Publishes `msg`; a failure is logged as a warning through `limiter`.
+/// Returns whether the message was written.
+pub async fn publish_logged<T: serde::Serialize + std::fmt::Debug>(
+    publisher: &ros2_client::Publisher<T>,
+    msg: T,
+    limiter: &mut RateLimited,
+    log: &Logger,
+    what: &str,
+) -> bool {
+    match publisher.async_publish(msg).await {
+        Ok(()) => true,
+        Err(e) => {
+            if let Some(n) = limiter.allow() {
+                log.warn(format!(
+                    "publish {what} failed: {e:?} ({n} more suppressed)"
+                ));
+            }
+            false
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

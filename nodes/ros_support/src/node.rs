@@ -1,7 +1,8 @@
 //! [`RosNode`]: a ros2-client node set up the way every haltere node needs.
 
 use ros2_client::{
-    Context, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile, Subscription,
+    Context, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile, Server,
+    ServiceMapping, Subscription,
 };
 
 use crate::args::NodeArgs;
@@ -9,8 +10,8 @@ use crate::clock::NodeClock;
 use crate::log::Logger;
 use crate::params::{to_parameters, Loaded, NodeParams, ParamHandle, USE_SIM_TIME};
 
-/// Why a node could not start. Printed by the binary, which exits 1 (2 for a
-/// bad command line or bad parameters).
+/// Why a node could not start, or stopped. Printed by the binary, which
+/// exits 1 (2 for a bad command line or bad parameters, 3 for a silent peer).
 #[derive(Debug, thiserror::Error)]
 pub enum StartError {
     #[error(transparent)]
@@ -21,13 +22,19 @@ pub enum StartError {
     Domain(#[from] crate::domain::DomainIdError),
     #[error("ROS 2: {0}")]
     Ros(String),
+    /// A lockstep peer stayed silent past its time-out; the message names
+    /// the topic waited for.
+    #[error("{0}")]
+    PeerTimeout(String),
 }
 
 impl StartError {
-    /// Exit code: 2 for a usage or parameter error, 1 otherwise.
+    /// Exit code: 2 for a usage or parameter error, 3 for a lockstep peer
+    /// time-out, 1 otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
             StartError::Args(_) | StartError::Params(_) | StartError::Domain(_) => 2,
+            StartError::PeerTimeout(_) => 3,
             StartError::Ros(_) => 1,
         }
     }
@@ -36,6 +43,10 @@ impl StartError {
 fn ros<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> StartError + '_ {
     move |e| StartError::Ros(format!("{what}: {e:?}"))
 }
+
+/// The ros2-client server of a service type `S`.
+pub type ServiceServer<S> =
+    Server<<S as haltere_msgs::RosService>::Request, <S as haltere_msgs::RosService>::Response>;
 
 /// A running ROS 2 node with typed parameters `P`.
 pub struct RosNode<P: NodeParams> {
@@ -192,6 +203,42 @@ impl<P: NodeParams> RosNode<P> {
             .create_subscription::<T>(&topic, None)
             .map_err(ros("create subscription"))?;
         Ok((s, name))
+    }
+
+    /// The node's fully qualified name, e.g. `/fly_plant`.
+    pub fn fully_qualified_name(&self) -> String {
+        self.node.fully_qualified_name()
+    }
+
+    /// A server of service `S` on the node's private name `~/name`
+    /// (`/<node>/<name>`), with ros2-client's enhanced mapping (what rclpy
+    /// clients use) and reliable keep-last 10 request and reply topics.
+    /// Returns the server and the full service name.
+    pub fn private_server<S>(
+        &mut self,
+        name: &str,
+    ) -> Result<(ServiceServer<S>, String), StartError>
+    where
+        S: haltere_msgs::RosService,
+        S::Request: Clone + 'static,
+        S::Response: 'static,
+    {
+        let fqn = self.fully_qualified_name();
+        let full = format!("{fqn}/{name}");
+        let parsed = Name::new(&fqn, name)
+            .map_err(|e| StartError::Ros(format!("service name {full:?}: {e}")))?;
+        let qos = crate::qos::command_publisher();
+        let server = self
+            .node
+            .create_server::<S::Request, S::Response>(
+                ServiceMapping::Enhanced,
+                &parsed,
+                &S::service_type_name(),
+                qos.clone(),
+                qos,
+            )
+            .map_err(ros("create service server"))?;
+        Ok((server, full))
     }
 
     /// Stops the spinner; call before returning from `main`.
