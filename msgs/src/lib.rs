@@ -42,6 +42,7 @@ pub mod sensor_msgs;
 pub mod std_msgs;
 pub mod std_srvs;
 pub mod tf2_msgs;
+pub mod validate;
 pub mod visualization_msgs;
 
 mod serde_array;

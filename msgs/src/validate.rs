@@ -1,7 +1,7 @@
 //! Input checks: a node rejects a non-finite or malformed message with a
 //! reason and keeps its last good state.
 
-use haltere_msgs::{Imu, Time, Vector3};
+use crate::{Imu, Time, Vector3};
 
 /// Why an input message was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

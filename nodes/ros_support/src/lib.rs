@@ -31,7 +31,8 @@ pub mod node;
 pub mod params;
 pub mod qos;
 pub mod shutdown;
-pub mod validate;
+/// Input checks, DDS-free in `haltere_msgs` (re-exported for the nodes).
+pub use haltere_msgs::validate;
 
 pub use args::NodeArgs;
 pub use clock::NodeClock;
