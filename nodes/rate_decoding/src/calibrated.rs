@@ -275,6 +275,20 @@ fn dist2(a: &Features, b: &Features) -> f64 {
     d
 }
 
+/// ‖a − b‖², or any value ≥ `limit` as soon as the partial sum reaches it.
+#[inline]
+fn dist2_below(a: &Features, b: &Features, limit: f64) -> f64 {
+    let mut d = 0.0;
+    for k in 0..FEATURES {
+        let x = a[k] - b[k];
+        d += x * x;
+        if d >= limit {
+            return d;
+        }
+    }
+    d
+}
+
 impl SideTable {
     fn validate(&self) -> Result<(), FieldError> {
         self.omega1.validate("omega1")?;
@@ -335,7 +349,14 @@ impl SideTable {
         let mut best = [(f64::INFINITY, 0usize, 0usize); CANDIDATES];
         for i in i_range {
             for j in j_range.clone() {
-                let d = dist2(&self.at(plane, i, j), f);
+                let d = if plane.1 == 0.0 || self.omega2.nodes < 2 {
+                    // On a plane of the grid: no interpolation, and the
+                    // partial sum of the first features already rules out
+                    // most nodes.
+                    dist2_below(self.node(plane.0, i, j), f, best[CANDIDATES - 1].0)
+                } else {
+                    dist2(&self.at(plane, i, j), f)
+                };
                 if d < best[CANDIDATES - 1].0 {
                     let mut p = CANDIDATES - 1;
                     while p > 0 && best[p - 1].0 > d {
@@ -346,37 +367,44 @@ impl SideTable {
                 }
             }
         }
-        // Gauss–Newton on the bilinear cells around each candidate.
+        // Gauss–Newton on the bilinear cells around the candidates, each
+        // cell once.
         let mut out = Inversion {
             omega1: self.omega1.value(best[0].1),
             omega3: self.omega3.value(best[0].2),
             residual: best[0].0,
             node: (best[0].1, best[0].2),
         };
+        let mut cells: [(usize, usize); 4 * CANDIDATES] = [(usize::MAX, 0); 4 * CANDIDATES];
+        let mut n_cells = 0;
         for &(d, ni, nj) in &best {
             if !d.is_finite() {
                 continue;
             }
             for ci in ni.saturating_sub(1)..=ni.min(n1 - 2) {
                 for cj in nj.saturating_sub(1)..=nj.min(n3 - 2) {
-                    let c = [
-                        self.at(plane, ci, cj),
-                        self.at(plane, ci + 1, cj),
-                        self.at(plane, ci, cj + 1),
-                        self.at(plane, ci + 1, cj + 1),
-                    ];
-                    let (u, v, res) = bilinear_fit(&c, f);
-                    if res < out.residual {
-                        let o1 = self.omega1.value_at(ci as f64 + u);
-                        let o3 = self.omega3.value_at(cj as f64 + v);
-                        out = Inversion {
-                            omega1: o1,
-                            omega3: o3,
-                            residual: res,
-                            node: (ci + usize::from(u > 0.5), cj + usize::from(v > 0.5)),
-                        };
+                    if !cells[..n_cells].contains(&(ci, cj)) {
+                        cells[n_cells] = (ci, cj);
+                        n_cells += 1;
                     }
                 }
+            }
+        }
+        for &(ci, cj) in &cells[..n_cells] {
+            let c = [
+                self.at(plane, ci, cj),
+                self.at(plane, ci + 1, cj),
+                self.at(plane, ci, cj + 1),
+                self.at(plane, ci + 1, cj + 1),
+            ];
+            let (u, v, res) = bilinear_fit(&c, f);
+            if res < out.residual {
+                out = Inversion {
+                    omega1: self.omega1.value_at(ci as f64 + u),
+                    omega3: self.omega3.value_at(cj as f64 + v),
+                    residual: res,
+                    node: (ci + usize::from(u > 0.5), cj + usize::from(v > 0.5)),
+                };
             }
         }
         out
