@@ -6,14 +6,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use haltere_frames::BodyFrd;
-use haltere_msgs::Vector3;
-use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
-use haltere_sensing::streaming::{RateSample, RateStream, StreamParams};
+use haltere_msgs::{Header, Imu, Time, Vector3};
+use haltere_sensing::campaniform::CampaniformParams;
+use haltere_sensing::stage::{SensingParams, SensingStage};
 use haltere_sensing::HaltereParams;
-use rate_decoding::{
-    build_decoder, calibrate, AfferentStep, CalibrationSpec, DecoderKind, SideSample,
-};
+use rate_decoding::stage::{DecodingParams, DecodingStage};
+use rate_decoding::{calibrate, CalibrationSpec, DecoderKind};
 
 /// The repository root (this package is `tests/` inside it).
 pub fn repo_root() -> PathBuf {
@@ -216,9 +214,10 @@ pub struct GyroOut {
 }
 
 /// The embedded gyro pipeline with the default parameters (those of the
-/// committed params file): the same library calls the two nodes make
-/// (streaming integration, campaniform fields, calibrated spike decoder),
-/// without DDS or messages. Input: `(stamp ns, angular velocity FLU)`.
+/// committed params file): the sensing and decoding stages the two nodes
+/// wrap, fed the same `sensor_msgs/Imu` in-process, without DDS. Input:
+/// `(stamp ns, angular velocity FLU)`. (That the stages' per-cycle framing
+/// changes no estimate is `rate_decoding`'s test `stages.rs`.)
 pub fn embedded_gyro(samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
     embedded_gyro_with(DecoderKind::Campaniform, samples)
 }
@@ -226,48 +225,43 @@ pub fn embedded_gyro(samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
 /// [`embedded_gyro`] with the decoder `kind`, calibrated as `rate_decoding`
 /// calibrates it (`calibrate` with the default spec, then `build_decoder`).
 pub fn embedded_gyro_with(kind: DecoderKind, samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
-    let p = HaltereParams::default();
-    let field = CampaniformParams::default();
-    let cal = calibrate(kind, &p, &field, &CalibrationSpec::default()).unwrap();
-    let mut decoder = build_decoder(&p, &cal, None).unwrap();
-    let mut stream = RateStream::new(p, StreamParams::default()).unwrap();
-    let mut fields = CampaniformPair::new(&field).unwrap();
+    let haltere = HaltereParams::default();
+    let campaniform = CampaniformParams::default();
+    let cal = calibrate(kind, &haltere, &campaniform, &CalibrationSpec::default()).unwrap();
+    let mut sensing = SensingStage::new(SensingParams {
+        haltere,
+        campaniform,
+        include_deflection: kind != DecoderKind::Campaniform,
+        ..Default::default()
+    })
+    .unwrap();
+    let decoding = DecodingParams {
+        haltere,
+        campaniform,
+        decoder: kind,
+        ..Default::default()
+    };
+    let mut decoding = DecodingStage::new(decoding, cal).unwrap();
     let mut out = Vec::new();
     for &(t_ns, w) in samples {
-        let v = Vector3 {
-            x: w[0],
-            y: w[1],
-            z: w[2],
+        let imu = Imu {
+            header: Header::new(Time::from_nanos(t_ns).unwrap(), "base_link"),
+            angular_velocity: Vector3 {
+                x: w[0],
+                y: w[1],
+                z: w[2],
+            },
+            ..Default::default()
         };
-        let mut estimates = Vec::new();
-        stream
-            .push(
-                RateSample {
-                    t_ns,
-                    w: v.to_body_frd(),
-                },
-                |s| {
-                    let spikes = fields.step([s.end[0].theta, s.end[1].theta]);
-                    let step = AfferentStep {
-                        t_start: s.t_start,
-                        dt: s.dt,
-                        sides: [0, 1].map(|i| SideSample {
-                            spikes: spikes[i],
-                            start: s.start[i],
-                            end: s.end[i],
-                        }),
-                    };
-                    estimates.extend(decoder.push(&step));
-                },
-            )
-            .unwrap();
-        let origin = stream.origin_ns().unwrap();
-        for e in estimates {
-            let w = Vector3::from_body_frd(&BodyFrd::new(e.body[0], e.body[1], e.body[2]));
-            out.push(GyroOut {
-                stamp_ns: origin + (0.5 * (e.t_start + e.t_end) * 1e9).round() as i64,
-                w_flu: [w.x, w.y, w.z],
-            });
+        let afferents = sensing.push(&imu).unwrap().afferents;
+        for side in afferents.into_iter().flatten() {
+            for c in decoding.push(side).unwrap().cycles {
+                let v = c.imu.angular_velocity;
+                out.push(GyroOut {
+                    stamp_ns: c.imu.header.stamp.as_nanos(),
+                    w_flu: [v.x, v.y, v.z],
+                });
+            }
         }
     }
     out

@@ -1,0 +1,159 @@
+//! The sensing and decoding stages (afferents framed per stroke cycle, as
+//! the nodes exchange them) decode what the decoder computes when it is fed
+//! every haltere step directly: bit for bit for the spike and mid-stroke
+//! decoders; within 1e-12 for the demodulator, which reads the step times
+//! that the decoding stage rebuilds from the stamp and stroke phase
+//! (`c·T + φ₀/ωh + k·dt`, not the stream's own `k·dt`).
+
+use haltere_frames::BodyFrd;
+use haltere_msgs::{Header, Imu, Time, Vector3};
+use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
+use haltere_sensing::stage::{SensingParams, SensingStage};
+use haltere_sensing::streaming::{RateSample, RateStream, StreamParams};
+use haltere_sensing::HaltereParams;
+use rate_decoding::stage::{DecodingParams, DecodingStage};
+use rate_decoding::{
+    build_decoder, calibrate, AfferentStep, CalibrationSpec, DecoderKind, SideSample,
+};
+
+/// Time-varying FLU rates, rad/s, sampled at 1 kHz for 0.3 s.
+fn samples() -> Vec<(i64, [f64; 3])> {
+    (0..=300)
+        .map(|k| {
+            let t = k as f64 * 1e-3;
+            let w = [
+                1.2 * (9.0 * t).sin(),
+                -0.8 + 0.5 * (14.0 * t).cos(),
+                0.9 * (6.0 * t).sin() + 0.3,
+            ];
+            (k * 1_000_000, w)
+        })
+        .collect()
+}
+
+fn imu(t_ns: i64, w: [f64; 3]) -> Imu {
+    Imu {
+        header: Header::new(Time::from_nanos(t_ns).unwrap(), "base_link"),
+        angular_velocity: Vector3 {
+            x: w[0],
+            y: w[1],
+            z: w[2],
+        },
+        ..Default::default()
+    }
+}
+
+/// (stamp ns, FLU rates) of every estimate, decoder fed step by step.
+fn direct(kind: DecoderKind) -> Vec<(i64, [f64; 3])> {
+    let p = HaltereParams::default();
+    let field = CampaniformParams::default();
+    let cal = calibrate(kind, &p, &field, &CalibrationSpec::default()).unwrap();
+    let mut decoder = build_decoder(&p, &cal, None).unwrap();
+    let mut stream = RateStream::new(p, StreamParams::default()).unwrap();
+    let mut fields = CampaniformPair::new(&field).unwrap();
+    let mut out = Vec::new();
+    for (t_ns, w) in samples() {
+        let mut estimates = Vec::new();
+        let v = Vector3 {
+            x: w[0],
+            y: w[1],
+            z: w[2],
+        };
+        let s = RateSample {
+            t_ns,
+            w: v.to_body_frd(),
+        };
+        stream
+            .push(s, |s| {
+                let spikes = fields.step([s.end[0].theta, s.end[1].theta]);
+                let step = AfferentStep {
+                    t_start: s.t_start,
+                    dt: s.dt,
+                    sides: [0, 1].map(|i| SideSample {
+                        spikes: spikes[i],
+                        start: s.start[i],
+                        end: s.end[i],
+                    }),
+                };
+                estimates.extend(decoder.push(&step));
+            })
+            .unwrap();
+        for e in estimates {
+            let w = Vector3::from_body_frd(&BodyFrd::new(e.body[0], e.body[1], e.body[2]));
+            let stamp = (0.5 * (e.t_start + e.t_end) * 1e9).round() as i64;
+            out.push((stamp, [w.x, w.y, w.z]));
+        }
+    }
+    out
+}
+
+fn staged(kind: DecoderKind) -> Vec<(i64, [f64; 3])> {
+    let haltere = HaltereParams::default();
+    let campaniform = CampaniformParams::default();
+    let cal = calibrate(kind, &haltere, &campaniform, &CalibrationSpec::default()).unwrap();
+    let mut sensing = SensingStage::new(SensingParams {
+        haltere,
+        campaniform,
+        include_deflection: kind != DecoderKind::Campaniform,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut decoding = DecodingStage::new(
+        DecodingParams {
+            haltere,
+            campaniform,
+            decoder: kind,
+            ..Default::default()
+        },
+        cal,
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    for (t_ns, w) in samples() {
+        for side in sensing
+            .push(&imu(t_ns, w))
+            .unwrap()
+            .afferents
+            .into_iter()
+            .flatten()
+        {
+            for c in decoding.push(side).unwrap().cycles {
+                let v = c.imu.angular_velocity;
+                assert_eq!(c.imu.header.stamp, c.cycle.header.stamp);
+                assert!(c.cycle.start < c.cycle.end && c.cycle.end <= c.cycle.available);
+                out.push((c.imu.header.stamp.as_nanos(), [v.x, v.y, v.z]));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn framing_the_steps_per_stroke_cycle_changes_no_estimate() {
+    for kind in [
+        DecoderKind::Campaniform,
+        DecoderKind::Midstroke,
+        DecoderKind::Demod,
+    ] {
+        let d = direct(kind);
+        let s = staged(kind);
+        // The stages hold back the last cycle until its afferents close.
+        assert!(
+            s.len() + 1 >= d.len() && s.len() <= d.len() && s.len() > 50,
+            "{kind:?}"
+        );
+        for (a, b) in s.iter().zip(&d) {
+            assert_eq!(a.0, b.0, "{kind:?}: stamps");
+            if kind == DecoderKind::Demod {
+                for i in 0..3 {
+                    assert!(
+                        (a.1[i] - b.1[i]).abs() <= 1e-12 * b.1[i].abs().max(1.0),
+                        "{a:?} {b:?}"
+                    );
+                }
+            } else {
+                assert_eq!(a.1, b.1, "{kind:?}");
+            }
+        }
+    }
+}
