@@ -1,5 +1,13 @@
-//! The embedded runner of the sensing chain: body rates → haltere pair (3-12)
-//! → campaniform fields (§4.2.2) → a decoder → one estimate per cycle.
+//! The Ch. 4 experiment driver: analytic body rates W(t), dW/dt → haltere
+//! pair (3-12) → campaniform fields (§4.2.2) → a decoder → one estimate per
+//! cycle, with no sampling and no messages in between.
+//!
+//! It is the reference for the Ch. 4 figures, calibration and datasheets,
+//! which drive the halteres with exact rates at every RK4 stage. Sampled
+//! input (a plant, an IMU, a bag) goes through the stages instead
+//! (`haltere_sensing::stage` → [`crate::stage`]), which the nodes and the
+//! closed loop share; `tests/stages.rs` shows that their per-cycle framing
+//! changes no estimate.
 
 use crate::decoder::{AfferentStep, CycleEstimate, DecoderStats, RateDecoder, SideSample};
 use haltere_frames::{BodyFrd, FieldError};
