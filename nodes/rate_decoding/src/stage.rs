@@ -320,7 +320,7 @@ impl DecodingStage {
     /// Adds one side's message. A rejected message leaves the stage as it was.
     pub fn push(&mut self, m: HaltereAfferents) -> Result<DecodingOutput, AfferentsRejected> {
         check_afferents(&m).map_err(AfferentsRejected::Invalid)?;
-        if self.params.decoder != DecoderKind::Campaniform && !m.has_deflection() {
+        if self.params.decoder.needs_deflection() && !m.has_deflection() {
             return Err(AfferentsRejected::NoDeflection(self.params.decoder.name()));
         }
         let mut out = DecodingOutput::default();

@@ -346,3 +346,71 @@ fn a_calibration_for_other_settings_is_refused_by_name() {
         .check_matches(&p, Some(&CampaniformParams::default()))
         .is_ok());
 }
+
+/// The calibrated decoder reads only spikes: the decoding stage (what the
+/// `rate_decoding` node and the embedded loop run) takes afferents without
+/// the deflection θ for it and decodes the rate, while a decoder of θ still
+/// refuses them.
+#[test]
+fn the_decoding_stage_takes_spike_only_afferents_for_the_calibrated_decoder() {
+    use haltere_msgs::{Header, Imu, Time, Vector3 as V3};
+    use haltere_sensing::stage::{SensingParams, SensingStage};
+    use rate_decoding::stage::{AfferentsRejected, DecodingParams, DecodingStage};
+    let (haltere, campaniform) = chapter4();
+    let mut sensing = SensingStage::new(SensingParams {
+        haltere,
+        campaniform,
+        include_deflection: false,
+        ..Default::default()
+    })
+    .unwrap();
+    let stage = |kind: DecoderKind, cal: Calibration| {
+        DecodingStage::new(
+            DecodingParams {
+                haltere,
+                campaniform,
+                decoder: kind,
+                ..Default::default()
+            },
+            cal,
+        )
+        .unwrap()
+    };
+    let mut cal_stage = stage(DecoderKind::Calibrated, *ch4_calibrated());
+    let mid = calibrate(
+        DecoderKind::Midstroke,
+        &haltere,
+        &campaniform,
+        &CalibrationSpec::default(),
+    )
+    .unwrap();
+    let mut mid_stage = stage(DecoderKind::Midstroke, mid);
+    // A constant FLU rate (0.6, −0.5, 0.8) rad/s at 1 kHz for 0.1 s.
+    let flu = [0.6, -0.5, 0.8];
+    let mut last = None;
+    for k in 0..=100i64 {
+        let imu = Imu {
+            header: Header::new(Time::from_nanos(k * 1_000_000).unwrap(), "base_link"),
+            angular_velocity: V3 {
+                x: flu[0],
+                y: flu[1],
+                z: flu[2],
+            },
+            ..Default::default()
+        };
+        for side in sensing.push(&imu).unwrap().afferents.into_iter().flatten() {
+            assert!(matches!(
+                mid_stage.push(side.clone()),
+                Err(AfferentsRejected::NoDeflection(_))
+            ));
+            for c in cal_stage.push(side).unwrap().cycles {
+                last = Some(c.imu.angular_velocity);
+            }
+        }
+    }
+    let v = last.expect("decoded cycles");
+    let norm: f64 = flu[0] * flu[0] + flu[1] * flu[1] + flu[2] * flu[2];
+    for (got, want) in [v.x, v.y, v.z].into_iter().zip(flu) {
+        assert!((got - want).abs() < 0.10 * norm.sqrt(), "{v:?} vs {flu:?}");
+    }
+}
