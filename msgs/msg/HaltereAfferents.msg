@@ -27,6 +27,17 @@ float64 dt
 # is at most num_sensilla times the spikes one sensillum can fire in one step.
 uint32 num_sensilla
 
+# Wing-beat (stroke) frequency of the halteres, Hz (> 0), the sensing
+# side's haltere.beat_freq_hz; 0: not stated by the sender. The decoder
+# refuses afferents whose beat frequency differs from its calibration's.
+float64 beat_freq_hz
+
+# Hash of every haltere and campaniform-field setting the afferents were
+# produced with (haltere_sensing::settings_hash: FNV-1a 64 of the settings),
+# so that the decoder can refuse afferents from a sensing side whose settings
+# differ from those it was calibrated for; 0: not stated by the sender.
+uint64 settings_hash
+
 # Spikes fired by the whole field during step k, summed over all sensilla
 # (count per step).
 uint16[] spike_counts

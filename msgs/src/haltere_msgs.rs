@@ -26,6 +26,11 @@ pub struct HaltereAfferents {
     pub dt: f64,
     /// Number of campaniform sensilla in the field.
     pub num_sensilla: u32,
+    /// Wing-beat frequency of the halteres, Hz; 0: not stated.
+    pub beat_freq_hz: f64,
+    /// Hash of the haltere and field settings the afferents were produced
+    /// with (`haltere_sensing::settings_hash`); 0: not stated.
+    pub settings_hash: u64,
     /// Spikes fired by the whole field during each step (count per step).
     pub spike_counts: Vec<u16>,
     /// Stroke phase at each step, rad, in `[0, 2π)`: `ωh·t mod 2π`, the
@@ -58,6 +63,8 @@ impl Default for HaltereAfferents {
             stroke_cycle: 0,
             dt: 0.0,
             num_sensilla: 0,
+            beat_freq_hz: 0.0,
+            settings_hash: 0,
             spike_counts: Vec::new(),
             stroke_phase: Vec::new(),
             theta: Vec::new(),
@@ -257,6 +264,8 @@ mod tests {
             stroke_cycle: 7,
             dt: 1e-4,
             num_sensilla: 20,
+            beat_freq_hz: 200.0,
+            settings_hash: 0x8000_0000_0000_0001,
             spike_counts: vec![0, 3, 5],
             stroke_phase: vec![0.0, 0.1, 0.2],
             theta: vec![0.0, 1e-4, 2e-4],

@@ -177,6 +177,8 @@ fn afferents() -> HaltereAfferents {
         stroke_cycle: 4321,
         dt: 2.5e-5,
         num_sensilla: 37,
+        beat_freq_hz: 200.0,
+        settings_hash: 0x8000_0000_0000_0001,
         spike_counts: vec![0, 1, 3, 65_535, 12, 7, 0],
         stroke_phase: vec![0.0, 0.3, 0.6, 0.9, 1.2, 1.5, 6.2],
         theta: vec![0.0, -1.5e-4, 2.5e-4, 1e-3, -7e-4, 3e-5, 0.0],

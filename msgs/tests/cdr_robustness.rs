@@ -27,8 +27,13 @@
 //! elements stays far below 1 MiB.
 //!
 //! # Case counts
-//! `PROPTEST_CASES` per type (default 10 000, what CI runs; the opt-in run
-//! is `PROPTEST_CASES=1000000`, README "Opt-in suites").
+//! `PROPTEST_CASES` per type (default 10 000, what CI runs, about 3 s in
+//! all). The long run, outside CI:
+//! `PROPTEST_CASES=1000000 nice -n 19 cargo test -p haltere_msgs --test
+//! cdr_robustness -- survive --test-threads 1` (15 min here).
+//!
+//! The fuzz corpus of `fuzz/` (cargo-fuzz, nightly) is replayed here on
+//! stable: [`fuzz_corpus_decodes_within_bounds`].
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -253,12 +258,14 @@ fn afferents() -> impl Strategy<Value = HaltereAfferents> + Clone {
     );
     (
         (header(), text(), any::<u32>(), real(), any::<u32>()),
+        (real(), any::<u64>()),
         steps,
         (vector3(), cov9(), time()),
     )
         .prop_map(
             |(
                 (header, side, stroke_cycle, dt, num_sensilla),
+                (beat_freq_hz, settings_hash),
                 (spike_counts, stroke_phase, theta, theta_dot),
                 (linear_acceleration, linear_acceleration_covariance, input_stamp),
             )| HaltereAfferents {
@@ -267,6 +274,8 @@ fn afferents() -> impl Strategy<Value = HaltereAfferents> + Clone {
                 stroke_cycle,
                 dt,
                 num_sensilla,
+                beat_freq_hz,
+                settings_hash,
                 spike_counts,
                 stroke_phase,
                 theta,
@@ -618,6 +627,8 @@ fn full_afferents() -> HaltereAfferents {
         stroke_cycle: 1234,
         dt: 5e-5,
         num_sensilla: 20,
+        beat_freq_hz: 200.0,
+        settings_hash: 0x1234_5678_9abc_def0,
         spike_counts: (0..n).map(|k| (k % 7) as u16).collect(),
         stroke_phase: (0..n).map(|k| k as f64 * 0.0628).collect(),
         theta: (0..n).map(|k| (k as f64 * 0.1).sin() * 1e-3).collect(),
@@ -787,4 +798,130 @@ fn the_counting_allocator_sees_what_a_decode_allocates() {
         (800_000..=bound(wire.len())).contains(&peak),
         "100 000 f64 decoded with {peak} bytes at peak"
     );
+}
+
+// ---------------------------------------------------------------------------
+// The fuzz corpus (`fuzz/`, cargo-fuzz on nightly), replayed on stable.
+
+/// Where `cargo fuzz run cdr_subscribed` keeps its corpus.
+const FUZZ_CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../fuzz/corpus/cdr_subscribed");
+
+/// Decodes `wire` as every subscribed type, each within the bound.
+fn decode_as_every_type(wire: &[u8]) -> Result<usize, String> {
+    let mut decoded = 0;
+    macro_rules! each {
+        ($($ty:ty),*) => {$(
+            decoded += usize::from(
+                decode_bounded::<$ty>(wire).map_err(|e| format!("{}: {e}", stringify!($ty)))?.is_ok(),
+            );
+        )*};
+    }
+    each!(
+        Imu,
+        HaltereAfferents,
+        Odometry,
+        Twist,
+        WrenchStamped,
+        Clock,
+        NavCommand,
+        ControlDebug,
+        LockstepProgress,
+        HaltereRateCycle
+    );
+    Ok(decoded)
+}
+
+#[test]
+fn fuzz_corpus_decodes_within_bounds() {
+    let mut files: Vec<_> = std::fs::read_dir(FUZZ_CORPUS)
+        .unwrap_or_else(|e| panic!("{FUZZ_CORPUS}: {e}"))
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(files.len() > 100, "{} corpus files", files.len());
+    let mut decoded = 0;
+    for path in &files {
+        let wire = std::fs::read(path).unwrap();
+        decoded += decode_as_every_type(&wire).unwrap_or_else(|e| panic!("{path:?}: {e}"));
+    }
+    eprintln!(
+        "fuzz corpus: {} inputs x 10 types, {decoded} decodes succeeded",
+        files.len()
+    );
+}
+
+/// Seeds for the fuzzer: valid encodings of each type, both byte orders.
+/// `FUZZ_SEED_DIR=DIR cargo test -p haltere_msgs --test cdr_robustness --
+/// --ignored write_fuzz_seeds`.
+#[test]
+#[ignore = "writes the fuzzer's seed inputs to $FUZZ_SEED_DIR"]
+fn write_fuzz_seeds() {
+    let dir = std::path::PathBuf::from(std::env::var("FUZZ_SEED_DIR").expect("FUZZ_SEED_DIR"));
+    std::fs::create_dir_all(&dir).unwrap();
+    let header = Header::new(Time { sec: 1, nanosec: 2 }, "base_link");
+    let mut seeds: Vec<(&str, Vec<u8>, Vec<u8>)> = Vec::new();
+    macro_rules! seed {
+        ($name:expr, $value:expr) => {{
+            let v = $value;
+            seeds.push(($name, encode(&v, false), encode(&v, true)));
+        }};
+    }
+    seed!(
+        "imu",
+        Imu {
+            header: header.clone(),
+            ..Imu::default()
+        }
+    );
+    seed!("afferents", full_afferents());
+    seed!(
+        "odometry",
+        Odometry {
+            header: header.clone(),
+            child_frame_id: "base_link".into(),
+            ..Odometry::default()
+        }
+    );
+    seed!("twist", Twist::default());
+    seed!(
+        "wrench_stamped",
+        WrenchStamped {
+            header: header.clone(),
+            ..WrenchStamped::default()
+        }
+    );
+    seed!("clock", Clock::default());
+    seed!(
+        "nav_command",
+        NavCommand {
+            header: header.clone(),
+            active: true,
+            ..NavCommand::default()
+        }
+    );
+    seed!(
+        "control_debug",
+        ControlDebug {
+            header: header.clone(),
+            ..ControlDebug::default()
+        }
+    );
+    seed!(
+        "lockstep_progress",
+        LockstepProgress {
+            header: header.clone(),
+            ..LockstepProgress::default()
+        }
+    );
+    seed!(
+        "rate_cycle",
+        HaltereRateCycle {
+            header,
+            ..HaltereRateCycle::default()
+        }
+    );
+    for (name, le, be) in seeds {
+        std::fs::write(dir.join(format!("seed-{name}-le")), le).unwrap();
+        std::fs::write(dir.join(format!("seed-{name}-be")), be).unwrap();
+    }
 }

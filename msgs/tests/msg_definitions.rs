@@ -488,6 +488,8 @@ fn own_messages_round_trip_through_cdr() {
         stroke_cycle: 9,
         dt: 5e-5,
         num_sensilla: 110,
+        beat_freq_hz: 200.0,
+        settings_hash: 0x8000_0000_0000_0001,
         spike_counts: vec![0, 4, 65_535],
         stroke_phase: vec![0.0, 0.5, 6.25],
         theta: vec![],

@@ -70,6 +70,8 @@ fn sample(t: MsgType) -> Value {
             stroke_cycle: 17,
             dt: 5e-5,
             num_sensilla: 110,
+            beat_freq_hz: 200.0,
+            settings_hash: 0x8000_0000_0000_0001,
             spike_counts: vec![0, 3, 65_535],
             stroke_phase: vec![0.0, 0.5, 6.25],
             theta: vec![0.001, -0.002, 0.0],

@@ -168,10 +168,14 @@ impl SensingStage {
             self.batcher.clear();
         }
         let accel = imu_linear_acceleration(imu);
-        let num_sensilla = self.params.campaniform.count as u32;
+        let settings = Settings {
+            num_sensilla: self.params.campaniform.count as u32,
+            beat_freq_hz: self.params.haltere.beat_freq_hz,
+            hash: settings_hash(&self.params.haltere, &self.params.campaniform),
+        };
         let afferents: Vec<_> = batches
             .into_iter()
-            .map(|b| afferents(b, num_sensilla, accel, imu.header.stamp))
+            .map(|b| afferents(b, settings, accel, imu.header.stamp))
             .collect();
         self.published += afferents.len() as u64;
         let states = steps
@@ -211,12 +215,34 @@ impl SensingStage {
     }
 }
 
+/// A hash of every haltere and field setting, for `HaltereAfferents.
+/// settings_hash`: FNV-1a 64 over the `Debug` rendering of both (every
+/// field, shortest round-trip `f64` digits), never 0 (0 means "not stated").
+/// Equal settings give equal hashes; the decoder compares it with the hash
+/// of the settings it was calibrated for. Not stable across versions of this
+/// crate that change the parameter types (both sides must run one version).
+pub fn settings_hash(haltere: &HaltereParams, campaniform: &CampaniformParams) -> u64 {
+    let text = format!("{haltere:?}|{campaniform:?}");
+    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    h.max(1)
+}
+
+/// The settings stated in each afferents message.
+#[derive(Debug, Clone, Copy)]
+struct Settings {
+    num_sensilla: u32,
+    beat_freq_hz: f64,
+    hash: u64,
+}
+
 /// The afferents `[right, left]` of `batch`; `accel`: the specific force of
 /// the latest input Imu (m/s², FLU) with its covariance, if it had one;
 /// `input_stamp`: that Imu's stamp.
 fn afferents(
     batch: CycleBatch,
-    num_sensilla: u32,
+    settings: Settings,
     accel: Option<(Vector3, [f64; 9])>,
     input_stamp: Time,
 ) -> [HaltereAfferents; 2] {
@@ -240,7 +266,9 @@ fn afferents(
             side: side.name().to_owned(),
             stroke_cycle: cycle.min(u64::from(u32::MAX)) as u32,
             dt,
-            num_sensilla,
+            num_sensilla: settings.num_sensilla,
+            beat_freq_hz: settings.beat_freq_hz,
+            settings_hash: settings.hash,
             spike_counts,
             stroke_phase: phase.clone(),
             theta,

@@ -33,6 +33,7 @@ use haltere_msgs::validate::check_stamp;
 use haltere_msgs::{HaltereAfferents, HaltereRateCycle, Header, Imu, Time, Vector3};
 use haltere_sensing::campaniform::CampaniformParams;
 use haltere_sensing::integrator::side_index;
+use haltere_sensing::stage::settings_hash;
 use haltere_sensing::{HaltereParams, HaltereState};
 use serde::{Deserialize, Serialize};
 
@@ -126,6 +127,73 @@ pub enum AfferentsRejected {
          start haltere_sensing with include_deflection:=true"
     )]
     NoDeflection(&'static str),
+    /// The afferents come from settings other than the calibration's.
+    #[error(
+        "afferents refused: {field} is {got} in the message but {expected} in the \
+         decoder's calibration; give haltere_sensing and rate_decoding the same \
+         haltere.* and campaniform.* parameters"
+    )]
+    Mismatch {
+        /// `dt`, `num_sensilla`, `beat_freq_hz` or `settings_hash`.
+        field: &'static str,
+        got: String,
+        expected: String,
+    },
+}
+
+impl AfferentsRejected {
+    /// The reason as a short key (diagnostics): `invalid`, `no_deflection`
+    /// or `mismatch_<field>`.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Self::Invalid(_) => "invalid",
+            Self::NoDeflection(_) => "no_deflection",
+            Self::Mismatch { field, .. } => match *field {
+                "dt" => "mismatch_dt",
+                "num_sensilla" => "mismatch_num_sensilla",
+                "beat_freq_hz" => "mismatch_beat_freq_hz",
+                _ => "mismatch_settings_hash",
+            },
+        }
+    }
+}
+
+/// Afferents messages refused, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Refusals {
+    pub invalid: u64,
+    pub no_deflection: u64,
+    pub mismatch_dt: u64,
+    pub mismatch_num_sensilla: u64,
+    pub mismatch_beat_freq_hz: u64,
+    pub mismatch_settings_hash: u64,
+}
+
+impl Refusals {
+    fn count(&mut self, e: &AfferentsRejected) {
+        *match e.reason() {
+            "invalid" => &mut self.invalid,
+            "no_deflection" => &mut self.no_deflection,
+            "mismatch_dt" => &mut self.mismatch_dt,
+            "mismatch_num_sensilla" => &mut self.mismatch_num_sensilla,
+            "mismatch_beat_freq_hz" => &mut self.mismatch_beat_freq_hz,
+            _ => &mut self.mismatch_settings_hash,
+        } += 1;
+    }
+    /// Every counter with its key.
+    pub fn by_reason(&self) -> [(&'static str, u64); 6] {
+        [
+            ("invalid", self.invalid),
+            ("no_deflection", self.no_deflection),
+            ("mismatch_dt", self.mismatch_dt),
+            ("mismatch_num_sensilla", self.mismatch_num_sensilla),
+            ("mismatch_beat_freq_hz", self.mismatch_beat_freq_hz),
+            ("mismatch_settings_hash", self.mismatch_settings_hash),
+        ]
+    }
+    pub fn total(&self) -> u64 {
+        self.by_reason().iter().map(|(_, n)| n).sum()
+    }
 }
 
 /// One decoded stroke cycle as messages.
@@ -247,6 +315,9 @@ pub struct DecodingStage {
     /// Afferent pairs decoded and Imu samples emitted since the start.
     inputs: u64,
     outputs: u64,
+    /// `haltere_sensing::stage::settings_hash` of the calibration's settings.
+    settings_hash: u64,
+    refusals: Refusals,
 }
 
 impl DecodingStage {
@@ -263,6 +334,8 @@ impl DecodingStage {
             last_end: [None; 2],
             inputs: 0,
             outputs: 0,
+            settings_hash: settings_hash(&params.haltere, &params.campaniform),
+            refusals: Refusals::default(),
             params,
         };
         s.set_variance(s.params.angular_velocity_variance);
@@ -286,6 +359,15 @@ impl DecodingStage {
     /// Imu samples emitted since the start (lockstep progress).
     pub fn outputs(&self) -> u64 {
         self.outputs
+    }
+
+    /// Afferents messages refused so far, by reason.
+    pub fn refusals(&self) -> &Refusals {
+        &self.refusals
+    }
+    /// The settings hash the afferents must carry (or 0).
+    pub fn settings_hash(&self) -> u64 {
+        self.settings_hash
     }
 
     /// Sets the output variance; < 0: from the calibration.
@@ -317,12 +399,10 @@ impl DecodingStage {
         self.last_end = [None; 2];
     }
 
-    /// Adds one side's message. A rejected message leaves the stage as it was.
+    /// Adds one side's message. A rejected message leaves the stage as it
+    /// was, but for its refusal counter.
     pub fn push(&mut self, m: HaltereAfferents) -> Result<DecodingOutput, AfferentsRejected> {
-        check_afferents(&m).map_err(AfferentsRejected::Invalid)?;
-        if self.params.decoder.needs_deflection() && !m.has_deflection() {
-            return Err(AfferentsRejected::NoDeflection(self.params.decoder.name()));
-        }
+        self.accept(&m).inspect_err(|e| self.refusals.count(e))?;
         let mut out = DecodingOutput::default();
         if let Assembled::Complete { sides, restart } = self.assembler.push(m, &mut out.notes) {
             if restart {
@@ -334,6 +414,56 @@ impl DecodingStage {
             self.outputs += out.cycles.len() as u64;
         }
         Ok(out)
+    }
+
+    /// Whether `m` can be decoded with this calibration.
+    fn accept(&self, m: &HaltereAfferents) -> Result<(), AfferentsRejected> {
+        check_afferents(m).map_err(AfferentsRejected::Invalid)?;
+        self.check_settings(m)?;
+        if self.params.decoder.needs_deflection() && !m.has_deflection() {
+            return Err(AfferentsRejected::NoDeflection(self.params.decoder.name()));
+        }
+        Ok(())
+    }
+
+    /// The message's settings against the calibration's: `dt` (relative
+    /// 1e-9), `num_sensilla`, and, when stated (non-zero), `beat_freq_hz`
+    /// (relative 1e-9) and `settings_hash`.
+    fn check_settings(&self, m: &HaltereAfferents) -> Result<(), AfferentsRejected> {
+        let h = &self.params.haltere;
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        let mismatch = |field, got: String, expected: String| {
+            Err(AfferentsRejected::Mismatch {
+                field,
+                got,
+                expected,
+            })
+        };
+        if !close(m.dt, h.dt) {
+            return mismatch("dt", format!("{} s", m.dt), format!("{} s", h.dt));
+        }
+        let n = self.params.campaniform.count;
+        if m.num_sensilla as usize != n {
+            return mismatch("num_sensilla", m.num_sensilla.to_string(), n.to_string());
+        }
+        if m.beat_freq_hz != 0.0 && !close(m.beat_freq_hz, h.beat_freq_hz) {
+            return mismatch(
+                "beat_freq_hz",
+                format!("{} Hz", m.beat_freq_hz),
+                format!("{} Hz", h.beat_freq_hz),
+            );
+        }
+        if m.settings_hash != 0 && m.settings_hash != self.settings_hash {
+            return mismatch(
+                "settings_hash",
+                format!("{:#018x}", m.settings_hash),
+                format!(
+                    "{:#018x} (another haltere.* or campaniform.* setting differs)",
+                    self.settings_hash
+                ),
+            );
+        }
+        Ok(())
     }
 
     /// Haltere time of step 0 of a message: `c·T + φ₀/ωh`.

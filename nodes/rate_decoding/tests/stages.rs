@@ -157,3 +157,83 @@ fn framing_the_steps_per_stroke_cycle_changes_no_estimate() {
         }
     }
 }
+
+/// Afferents from a sensing side with other settings than the decoder's
+/// calibration are refused with the field named, counted, and leave the
+/// stage decoding the matching ones as before.
+#[test]
+fn afferents_from_other_settings_are_refused_by_field_and_counted() {
+    let haltere = HaltereParams::default();
+    let campaniform = CampaniformParams::default();
+    let kind = DecoderKind::Campaniform;
+    let cal = calibrate(kind, &haltere, &campaniform, &CalibrationSpec::default()).unwrap();
+    let params = DecodingParams {
+        haltere,
+        campaniform,
+        decoder: kind,
+        ..Default::default()
+    };
+    let mut sensing = SensingStage::new(SensingParams {
+        haltere,
+        campaniform,
+        ..Default::default()
+    })
+    .unwrap();
+    let mut good = Vec::new();
+    for (t_ns, w) in samples().into_iter().take(60) {
+        good.extend(
+            sensing
+                .push(&imu(t_ns, w))
+                .unwrap()
+                .afferents
+                .into_iter()
+                .flatten(),
+        );
+    }
+    assert!(good.len() >= 4, "{}", good.len());
+    assert_ne!(good[0].settings_hash, 0);
+    assert_eq!(good[0].beat_freq_hz, haltere.beat_freq_hz);
+    let mut stage = DecodingStage::new(params.clone(), cal).unwrap();
+    assert_eq!(stage.settings_hash(), good[0].settings_hash);
+
+    let other = HaltereParams {
+        damping_ratio: haltere.damping_ratio * 1.5,
+        ..haltere
+    };
+    type Spoil = fn(&mut haltere_msgs::HaltereAfferents, u64);
+    let cases: [(&str, Spoil); 4] = [
+        ("dt", |m, _| m.dt *= 2.0),
+        ("num_sensilla", |m, _| m.num_sensilla += 1),
+        ("beat_freq_hz", |m, _| m.beat_freq_hz = 180.0),
+        ("settings_hash", |m, h| m.settings_hash = h),
+    ];
+    let other_hash = haltere_sensing::stage::settings_hash(&other, &campaniform);
+    assert_ne!(other_hash, stage.settings_hash());
+    for (field, spoil) in cases {
+        let mut m = good[0].clone();
+        spoil(&mut m, other_hash);
+        let e = stage.push(m).unwrap_err();
+        assert!(e.to_string().contains(field), "{field}: {e}");
+        assert_eq!(e.reason(), format!("mismatch_{field}"));
+    }
+    let r = *stage.refusals();
+    assert_eq!(
+        (
+            r.mismatch_dt,
+            r.mismatch_num_sensilla,
+            r.mismatch_beat_freq_hz,
+            r.mismatch_settings_hash,
+            r.total()
+        ),
+        (1, 1, 1, 1, 4)
+    );
+    // The refusals changed nothing: the same afferents decode as in a fresh stage.
+    let mut fresh = DecodingStage::new(params, cal).unwrap();
+    for m in good {
+        let a = stage.push(m.clone()).unwrap();
+        let b = fresh.push(m).unwrap();
+        assert_eq!(a, b);
+    }
+    // Unstated settings (0, e.g. a third-party sender) are not checked.
+    assert_eq!(fresh.refusals().total(), 0);
+}

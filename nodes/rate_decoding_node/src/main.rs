@@ -35,7 +35,9 @@
 //! `/haltere/imu` samples published so far.
 //!
 //! Malformed or non-finite afferents are rejected with a rate-limited log
-//! line; the node keeps its state. A `/clock` that jumps backwards (a plant
+//! line; the node keeps its state. Afferents whose `dt`, `num_sensilla`,
+//! `beat_freq_hz` or `settings_hash` differ from the settings the decoder
+//! was calibrated for are refused with an error naming the field. A `/clock` that jumps backwards (a plant
 //! reset; under `use_sim_time`) restarts the decoder.
 
 use std::time::Duration;
@@ -185,6 +187,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut reject_log = RateLimited::new(Duration::from_secs(2));
     let mut note_log = RateLimited::new(Duration::from_secs(2));
     let mut deflection_log = RateLimited::new(Duration::from_secs(5));
+    let mut mismatch_log = RateLimited::new(Duration::from_secs(5));
     let mut publish_log = RateLimited::new(Duration::from_secs(2));
     let mut published = 0u64;
     let name = ros
@@ -247,6 +250,12 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             Ok(out) => out,
             Err(e @ AfferentsRejected::NoDeflection(_)) => {
                 if let Some(n) = deflection_log.allow() {
+                    ros.log.error(format!("{e} ({n} more suppressed)"));
+                }
+                continue;
+            }
+            Err(e @ AfferentsRejected::Mismatch { .. }) => {
+                if let Some(n) = mismatch_log.allow() {
                     ros.log.error(format!("{e} ({n} more suppressed)"));
                 }
                 continue;
