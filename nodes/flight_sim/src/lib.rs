@@ -19,7 +19,7 @@ pub mod sensing;
 pub mod summary;
 
 pub use runner::{
-    fly, fly_with_calibration, ClosedLoop, CycleSample, FeedbackMode, Flight, HaltereCalibration,
-    LoopParams, Outcome, Sample, SimConfig, SimError,
+    fly, fly_with_calibration, record_every, ClosedLoop, CycleSample, FeedbackMode, Flight,
+    HaltereCalibration, LoopParams, Outcome, Sample, SimConfig, SimError,
 };
 pub use summary::{compare_saccades, Saccade, SaccadeComparison, SaccadeDetector, Summary};

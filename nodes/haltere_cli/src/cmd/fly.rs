@@ -167,6 +167,8 @@ pub struct FlyArgs {
     /// Output directory: trajectory.csv, summary.json, run.json, scenario.yaml and PNG figures
     #[arg(long, default_value = "out/fly")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub graph: super::fly_graph::GraphOptions,
 }
 
 /// Extra facts about a run, beside summary.json.
@@ -189,9 +191,13 @@ struct RunInfo<'a> {
 pub fn run(a: FlyArgs) -> CliResult {
     let (scenario, mut cfg) = a.flight.load()?;
     cfg.feedback = a.rate_feedback.into();
-    let t0 = std::time::Instant::now();
-    let flight = fly(&scenario, &cfg).map_err(|e| CliError::Usage(e.to_string()))?;
-    let wall = t0.elapsed().as_secs_f64();
+    let (flight, wall) = if a.graph.graph {
+        super::fly_graph::fly(&a.graph, &a.out, &scenario, &cfg)?
+    } else {
+        let t0 = std::time::Instant::now();
+        let flight = fly(&scenario, &cfg).map_err(|e| CliError::Usage(e.to_string()))?;
+        (flight, t0.elapsed().as_secs_f64())
+    };
     write_flight(&a.out, &scenario, &cfg, &flight, wall)?;
     let s = flight.summary();
     eprintln!(

@@ -1,7 +1,13 @@
-//! `haltere launch FILE [--domain-id N]`: starts the node processes of a
-//! graph description (`launch_configs/*.yaml`), streams their output with a
-//! `[node] ` prefix, and on SIGINT/SIGTERM (or when one node exits) stops
-//! them all with SIGINT, then SIGKILL after `--grace-s`.
+//! `haltere launch FILE [--domain-id N] [--seed N | --scenario FILE]`: starts
+//! the node processes of a graph description (`launch_configs/*.yaml`),
+//! streams their output with a `[node] ` prefix, and on SIGINT/SIGTERM (or
+//! when one node exits) stops them all with SIGINT, then SIGKILL after
+//! `--grace-s`.
+//!
+//! `--seed` and `--scenario` choose the arena of every node marked
+//! `scenario: true` in the file (the plant and the behaviour node of
+//! `fly.yaml`), through their `seed` and `scenario_file` parameters, so
+//! that they all fly the same one.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -24,6 +30,14 @@ pub struct LaunchArgs {
     /// Seconds to wait for the nodes to exit after SIGINT before killing them
     #[arg(long, default_value_t = 5.0)]
     pub grace_s: f64,
+    /// Random arena of this seed (as `haltere fly --seed`) for every node
+    /// marked `scenario: true` (sets their `seed`, clears `scenario_file`)
+    #[arg(long, conflicts_with = "scenario")]
+    pub seed: Option<u64>,
+    /// Scenario YAML (launch_configs/scenarios/*.yaml) for every node marked
+    /// `scenario: true` (sets their `scenario_file`)
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
 }
 
 /// A graph description.
@@ -48,6 +62,44 @@ struct NodeSpec {
     /// Extra arguments.
     #[serde(default)]
     args: Vec<String>,
+    /// The node reads the scenario (`seed`, `scenario_file` parameters):
+    /// `--seed` and `--scenario` apply to it.
+    #[serde(default)]
+    scenario: bool,
+}
+
+/// `-p` arguments that give a node the arena of `--seed` or `--scenario`.
+fn scenario_args(a: &LaunchArgs) -> Result<Vec<String>, CliError> {
+    // YAML single quotes: the value stays a string whatever it looks like.
+    let quoted = |s: &str| format!("'{}'", s.replace('\'', "''"));
+    if let Some(seed) = a.seed {
+        if seed > i64::MAX as u64 {
+            return Err(CliError::Usage(format!(
+                "invalid value for --seed: must fit in a ROS integer (int64), got {seed}"
+            )));
+        }
+        return Ok(vec![
+            "-p".into(),
+            format!("seed:={seed}"),
+            "-p".into(),
+            format!("scenario_file:={}", quoted("")),
+        ]);
+    }
+    if let Some(file) = &a.scenario {
+        behaviour::Scenario::from_yaml_file(file)
+            .map_err(|e| CliError::Usage(format!("invalid scenario {}: {e}", file.display())))?;
+        let abs = file
+            .canonicalize()
+            .map_err(|e| CliError::Usage(format!("--scenario {}: {e}", file.display())))?;
+        let path = abs.to_str().ok_or_else(|| {
+            CliError::Usage(format!("--scenario {}: not valid unicode", file.display()))
+        })?;
+        return Ok(vec![
+            "-p".into(),
+            format!("scenario_file:={}", quoted(path)),
+        ]);
+    }
+    Ok(Vec::new())
 }
 
 pub fn run(a: LaunchArgs) -> CliResult {
@@ -65,6 +117,13 @@ pub fn run(a: LaunchArgs) -> CliResult {
     }
     if !(a.grace_s.is_finite() && a.grace_s >= 0.0) {
         return Err(CliError::Usage("--grace-s must be finite and ≥ 0".into()));
+    }
+    let scenario = scenario_args(&a)?;
+    if !scenario.is_empty() && !spec.nodes.iter().any(|n| n.scenario) {
+        return Err(CliError::Usage(format!(
+            "--seed/--scenario: no node of {} reads the scenario (mark it `scenario: true`)",
+            a.file.display()
+        )));
     }
     let base = a.file.parent().unwrap_or(Path::new("."));
     let params = spec.params_file.as_ref().map(|p| base.join(p));
@@ -90,6 +149,9 @@ pub fn run(a: LaunchArgs) -> CliResult {
             cmd.args(["-r", &format!("{from}:={to}")]);
         }
         cmd.args(&n.args);
+        if n.scenario {
+            cmd.args(&scenario);
+        }
         if let Some(d) = a.domain_id {
             cmd.env("ROS_DOMAIN_ID", d.to_string());
         }

@@ -14,6 +14,7 @@ mod trajectory;
 mod campaign;
 mod compare;
 mod fly;
+mod fly_graph;
 mod params;
 mod stability;
 

@@ -37,11 +37,6 @@ pub fn stop_requested() -> bool {
     STOP.load(Ordering::SeqCst)
 }
 
-/// Sets the stop flag, as a signal would.
-pub fn request_stop() {
-    STOP.store(true, Ordering::SeqCst);
-}
-
 /// The executable `name`: next to `haltere` when it is there (a cargo
 /// build puts every binary of the workspace into one directory), else the
 /// bare name, looked up on `PATH`.
@@ -174,14 +169,6 @@ impl NodeSet {
         })
     }
 
-    /// The pids of the nodes, by name.
-    pub fn pids(&self) -> Vec<(String, u32)> {
-        self.procs
-            .iter()
-            .map(|p| (p.name.clone(), p.child.id()))
-            .collect()
-    }
-
     /// Polls every node; the newly exited ones with their status.
     pub fn poll_exits(&mut self) -> Vec<(String, ExitStatus)> {
         let mut out = Vec::new();
@@ -194,13 +181,6 @@ impl NodeSet {
             }
         }
         out
-    }
-
-    /// Whether node `name` is still running (as last polled).
-    pub fn running(&self, name: &str) -> bool {
-        self.procs
-            .iter()
-            .any(|p| p.name == name && p.status.is_none())
     }
 
     /// The last lines node `name` wrote (after its output ended, all of them
