@@ -9,7 +9,8 @@ scripts/setup_python.sh
 # example as separate processes. They never build them (a test that runs
 # `cargo build` is slow and fragile); they take them from the target profile
 # directory and fail, naming these commands, when one is missing.
-cargo build --quiet --profile test -p haltere_sensing_node -p rate_decoding_node --bins
+cargo build --quiet --profile test -p haltere_sensing_node -p rate_decoding_node \
+    -p fly_plant_node -p behaviour_node -p flight_control_node --bins
 cargo build --quiet --profile test -p haltere_cli --bin haltere
 cargo build --quiet --profile test -p haltere_msgs --example imu_talker
 cargo test --workspace --no-fail-fast "$@"
