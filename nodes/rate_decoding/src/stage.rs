@@ -30,7 +30,9 @@ use std::collections::BTreeMap;
 
 use haltere_frames::{BodyFrd, FieldError};
 use haltere_msgs::validate::check_stamp;
-use haltere_msgs::{HaltereAfferents, HaltereRateCycle, Header, Imu, Time, Vector3};
+use haltere_msgs::{
+    DiagnosticStatus, HaltereAfferents, HaltereRateCycle, Header, Imu, KeyValue, Time, Vector3,
+};
 use haltere_sensing::campaniform::CampaniformParams;
 use haltere_sensing::integrator::side_index;
 use haltere_sensing::stage::settings_hash;
@@ -217,6 +219,18 @@ struct Pending {
     sides: [Option<HaltereAfferents>; 2],
 }
 
+/// Stroke cycles the assembler could not decode in order, since the start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AssemblyCounts {
+    /// Cycles dropped with one side only, or with sides that disagree.
+    pub dropped: u64,
+    /// Cycles never seen between two decoded ones (a gap in the indices).
+    pub missing: u64,
+    /// Cycles that arrived late: their index is not above the last decoded
+    /// one (the decoder restarted for them).
+    pub late: u64,
+}
+
 /// Pairs the sides of each stroke cycle (see the module docs).
 #[derive(Debug, Clone, Default)]
 pub struct CycleAssembler {
@@ -224,6 +238,7 @@ pub struct CycleAssembler {
     last_cycle: Option<u32>,
     /// A cycle went backwards: the decoder restarts before the next cycle.
     restart: bool,
+    counts: AssemblyCounts,
 }
 
 /// What the assembler made of one message.
@@ -245,8 +260,18 @@ impl CycleAssembler {
         self.last_cycle
     }
 
+    /// Cycles dropped, missing or late since construction (kept by
+    /// [`Self::clear`]).
+    pub fn counts(&self) -> AssemblyCounts {
+        self.counts
+    }
+
+    /// Forgets every pending cycle; the counts stay.
     pub fn clear(&mut self) {
-        *self = Self::default();
+        *self = Self {
+            counts: self.counts,
+            ..Self::default()
+        };
     }
 
     /// Adds one side's message (its `side` already validated).
@@ -262,6 +287,7 @@ impl CycleAssembler {
             self.pending.retain(|c, _| *c >= cycle);
             self.last_cycle = None;
             self.restart = true;
+            self.counts.late += 1;
         }
         let entry = self.pending.entry(cycle).or_default();
         entry.sides[side] = Some(m);
@@ -271,6 +297,7 @@ impl CycleAssembler {
         let stale: Vec<u32> = self.pending.range(..cycle).map(|(c, _)| *c).collect();
         for c in stale {
             self.pending.remove(&c);
+            self.counts.dropped += 1;
             notes.push(format!(
                 "afferents of stroke cycle {c} lost on one side: skipped"
             ));
@@ -285,6 +312,7 @@ impl CycleAssembler {
             notes.push(format!(
                 "stroke cycle {cycle}: left and right afferents disagree; skipped"
             ));
+            self.counts.dropped += 1;
             return Assembled::Waiting;
         }
         if let Some(last) = self.last_cycle.filter(|l| cycle != l + 1) {
@@ -294,6 +322,7 @@ impl CycleAssembler {
                 cycle - 1
             ));
             self.restart = true;
+            self.counts.missing += u64::from(cycle - last - 1);
         }
         self.last_cycle = Some(cycle);
         Assembled::Complete {
@@ -365,6 +394,25 @@ impl DecodingStage {
     pub fn refusals(&self) -> &Refusals {
         &self.refusals
     }
+    /// Stroke cycles dropped, missing or late since the start.
+    pub fn assembly(&self) -> AssemblyCounts {
+        self.assembler.counts()
+    }
+    /// An id of the calibration in use: FNV-1a 64 of its `Debug` rendering,
+    /// as 16 hex digits (equal calibrations, equal ids).
+    pub fn calibration_id(&self) -> String {
+        format!("{:016x}", fnv1a(format!("{:?}", self.cal).as_bytes()))
+    }
+    /// Every counter at once (for [`DiagnosticsWindow`]).
+    pub fn counters(&self) -> Counters {
+        Counters {
+            inputs: self.inputs,
+            outputs: self.outputs,
+            assembly: self.assembler.counts(),
+            refusals: self.refusals,
+        }
+    }
+
     /// The settings hash the afferents must carry (or 0).
     pub fn settings_hash(&self) -> u64 {
         self.settings_hash
@@ -573,6 +621,110 @@ impl DecodingStage {
     }
 }
 
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The stage's counters since the start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Afferent pairs decoded.
+    pub inputs: u64,
+    /// Imu samples emitted.
+    pub outputs: u64,
+    pub assembly: AssemblyCounts,
+    pub refusals: Refusals,
+}
+
+/// Turns the stage's counters into one `diagnostic_msgs/DiagnosticStatus`
+/// per call (the node calls it about once a second): rates over the time
+/// since the previous call, counts since the start and in the window.
+///
+/// Level: ERROR when afferents were refused for their settings or for a
+/// missing θ in the window (every such message is lost), or when afferent
+/// pairs arrived but no rate came out; WARN when no afferent pair arrived
+/// in the window, or cycles were dropped, missing or late, or malformed
+/// afferents were refused; OK otherwise.
+#[derive(Debug, Clone, Default)]
+pub struct DiagnosticsWindow {
+    last: Option<(f64, Counters)>,
+}
+
+impl DiagnosticsWindow {
+    /// The status at time `now_s` (s, any monotonic clock).
+    pub fn status(&mut self, stage: &DecodingStage, now_s: f64) -> DiagnosticStatus {
+        let c = stage.counters();
+        let (t0, p) = self.last.unwrap_or((now_s, Counters::default()));
+        self.last = Some((now_s, c));
+        let span = now_s - t0;
+        let rate = |n: u64, m: u64| match span > 0.0 {
+            true => (n - m) as f64 / span,
+            false => 0.0,
+        };
+        let d = |a: u64, b: u64| a - b;
+        let settings_refused =
+            d(c.refusals.total(), p.refusals.total()) - d(c.refusals.invalid, p.refusals.invalid);
+        let dropped = d(c.assembly.dropped, p.assembly.dropped)
+            + d(c.assembly.missing, p.assembly.missing)
+            + d(c.assembly.late, p.assembly.late);
+        let new_inputs = d(c.inputs, p.inputs);
+        let new_outputs = d(c.outputs, p.outputs);
+        let (level, message) = if settings_refused > 0 {
+            (
+                DiagnosticStatus::ERROR,
+                format!("{settings_refused} afferents refused: settings differ from the calibration or θ missing"),
+            )
+        } else if new_inputs > 0 && new_outputs == 0 {
+            (
+                DiagnosticStatus::ERROR,
+                "afferents arrive but no rate is decoded".to_owned(),
+            )
+        } else if new_inputs == 0 {
+            (DiagnosticStatus::WARN, "no afferents".to_owned())
+        } else if dropped > 0 || c.refusals.invalid > p.refusals.invalid {
+            (
+                DiagnosticStatus::WARN,
+                format!("{dropped} stroke cycles dropped, missing or late"),
+            )
+        } else {
+            (DiagnosticStatus::OK, "decoding".to_owned())
+        };
+        let kv = |key: &str, value: String| KeyValue {
+            key: key.to_owned(),
+            value,
+        };
+        let mut values = vec![
+            kv("decoder", stage.params.decoder.name().to_owned()),
+            kv("calibration_id", stage.calibration_id()),
+            kv("settings_hash", format!("{:#018x}", stage.settings_hash)),
+            kv(
+                "output_rate_hz",
+                format!("{:.2}", rate(c.outputs, p.outputs)),
+            ),
+            kv("input_rate_hz", format!("{:.2}", rate(c.inputs, p.inputs))),
+            kv("outputs", c.outputs.to_string()),
+            kv("inputs", c.inputs.to_string()),
+            kv("cycles_dropped", c.assembly.dropped.to_string()),
+            kv("cycles_missing", c.assembly.missing.to_string()),
+            kv("cycles_late", c.assembly.late.to_string()),
+        ];
+        values.extend(
+            c.refusals
+                .by_reason()
+                .map(|(k, n)| kv(&format!("refused_{k}"), n.to_string())),
+        );
+        DiagnosticStatus {
+            level,
+            name: "rate_decoding: haltere gyro".to_owned(),
+            message,
+            hardware_id: "haltere".to_owned(),
+            values,
+        }
+    }
+}
+
 /// The checks an afferents message must pass before it is decoded.
 pub fn check_afferents(m: &HaltereAfferents) -> Result<(), String> {
     m.validate().map_err(|e| e.to_string())?;
@@ -639,6 +791,20 @@ mod tests {
             notes.iter().any(|n| n.contains("cycle 1 lost")),
             "{notes:?}"
         );
+        // Cycle 1 is dropped (one side only), so missing between 0 and 2 too.
+        assert_eq!(
+            a.counts(),
+            AssemblyCounts {
+                dropped: 1,
+                missing: 1,
+                late: 0
+            }
+        );
+        a.push(side(5, "right"), &mut notes);
+        a.push(side(5, "left"), &mut notes);
+        assert_eq!(a.counts().missing, 3);
+        a.push(side(4, "left"), &mut notes);
+        assert_eq!(a.counts().late, 1);
     }
 
     #[test]

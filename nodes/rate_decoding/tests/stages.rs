@@ -6,12 +6,13 @@
 //! (`c·T + φ₀/ωh + k·dt`, not the stream's own `k·dt`).
 
 use haltere_frames::BodyFrd;
+use haltere_msgs::DiagnosticStatus;
 use haltere_msgs::{Header, Imu, Time, Vector3};
 use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
 use haltere_sensing::stage::{SensingParams, SensingStage};
 use haltere_sensing::streaming::{RateSample, RateStream, StreamParams};
 use haltere_sensing::HaltereParams;
-use rate_decoding::stage::{DecodingParams, DecodingStage};
+use rate_decoding::stage::{DecodingParams, DecodingStage, DiagnosticsWindow};
 use rate_decoding::{
     build_decoder, calibrate, AfferentStep, CalibrationSpec, DecoderKind, SideSample,
 };
@@ -195,6 +196,8 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
     assert_eq!(good[0].beat_freq_hz, haltere.beat_freq_hz);
     let mut stage = DecodingStage::new(params.clone(), cal).unwrap();
     assert_eq!(stage.settings_hash(), good[0].settings_hash);
+    let mut window = DiagnosticsWindow::default();
+    assert_eq!(window.status(&stage, 0.0).level, DiagnosticStatus::WARN);
 
     let other = HaltereParams {
         damping_ratio: haltere.damping_ratio * 1.5,
@@ -227,6 +230,18 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
         ),
         (1, 1, 1, 1, 4)
     );
+    let status = window.status(&stage, 1.0);
+    assert_eq!(status.level, DiagnosticStatus::ERROR, "{status:?}");
+    let value = |s: &DiagnosticStatus, k: &str| {
+        s.values
+            .iter()
+            .find(|v| v.key == k)
+            .map(|v| v.value.clone())
+            .unwrap()
+    };
+    assert_eq!(value(&status, "refused_mismatch_dt"), "1");
+    assert_eq!(value(&status, "decoder"), "campaniform");
+    assert_eq!(value(&status, "calibration_id").len(), 16);
     // The refusals changed nothing: the same afferents decode as in a fresh stage.
     let mut fresh = DecodingStage::new(params, cal).unwrap();
     for m in good {
@@ -236,4 +251,9 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
     }
     // Unstated settings (0, e.g. a third-party sender) are not checked.
     assert_eq!(fresh.refusals().total(), 0);
+    let status = window.status(&stage, 2.0);
+    assert_eq!(status.level, DiagnosticStatus::OK, "{status:?}");
+    assert_eq!(value(&status, "cycles_dropped"), "0");
+    let outputs: f64 = value(&status, "output_rate_hz").parse().unwrap();
+    assert_eq!(outputs, stage.outputs() as f64);
 }

@@ -6,6 +6,7 @@
 //! | in | `/haltere/right/afferents`, `/haltere/left/afferents` | `haltere_msgs/msg/HaltereAfferents` | best-effort, keep-last 100 |
 //! | out | `/haltere/imu` | `sensor_msgs/msg/Imu`, one per stroke cycle | reliable, keep-last 100 |
 //! | out | `/haltere/rate_cycle` | `haltere_msgs/msg/HaltereRateCycle`, with each `/haltere/imu` | reliable, keep-last 100 |
+//! | out | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray`, about 1 Hz | reliable, keep-last 10 |
 //! | out | `/lockstep/rate_decoding` (only with `lockstep`) | `haltere_msgs/msg/LockstepProgress` | lockstep |
 //! | in | `/clock` (under `use_sim_time`) | `rosgraph_msgs/msg/Clock` | best-effort, keep-last 1 |
 //!
@@ -34,6 +35,13 @@
 //! pair's `input_stamp`, `inputs` = pairs decoded so far and `outputs` =
 //! `/haltere/imu` samples published so far.
 //!
+//! **Diagnostics**: once a second (wall time) one `DiagnosticStatus` named
+//! `rate_decoding: haltere gyro` (`rate_decoding::stage::DiagnosticsWindow`):
+//! output and input rates, stroke cycles dropped, missing or late, refusals
+//! by reason, the decoder, its calibration id and the settings hash; level
+//! OK, WARN (no afferents, cycles lost) or ERROR (afferents refused for
+//! their settings, or afferents in and no rate out).
+//!
 //! Malformed or non-finite afferents are rejected with a rate-limited log
 //! line; the node keeps its state. Afferents whose `dt`, `num_sensilla`,
 //! `beat_freq_hz` or `settings_hash` differ from the settings the decoder
@@ -43,7 +51,9 @@
 use std::time::Duration;
 
 use futures::StreamExt;
-use haltere_msgs::{HaltereAfferents, HaltereRateCycle, Header, Imu, LockstepProgress, Time};
+use haltere_msgs::{
+    DiagnosticArray, HaltereAfferents, HaltereRateCycle, Header, Imu, LockstepProgress, Time,
+};
 use haltere_ros::clock::ClockJumps;
 use haltere_ros::log::publish_logged;
 use haltere_ros::node::{run_node, StartError};
@@ -52,7 +62,7 @@ use haltere_ros::shutdown::shutdown_signal;
 use haltere_ros::{qos, NodeParams, RateLimited, RosNode};
 use haltere_sensing::campaniform::CampaniformParams;
 use haltere_sensing::HaltereParams;
-use rate_decoding::stage::{AfferentsRejected, DecodingParams, DecodingStage};
+use rate_decoding::stage::{AfferentsRejected, DecodingParams, DecodingStage, DiagnosticsWindow};
 use rate_decoding::{calibrate, CalibrationSpec, DecoderKind};
 use serde::{Deserialize, Serialize};
 
@@ -165,6 +175,8 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let (imu_pub, out_topic) = ros.publisher::<Imu>("/haltere/imu", &out_qos)?;
     let (cycle_pub, cycle_topic) =
         ros.publisher::<HaltereRateCycle>("/haltere/rate_cycle", &out_qos)?;
+    let (diag_pub, _) =
+        ros.publisher::<DiagnosticArray>("/diagnostics", &qos::command_publisher())?;
     let progress = if lockstep {
         Some(ros.publisher::<LockstepProgress>("/lockstep/rate_decoding", &out_qos)?)
     } else {
@@ -205,8 +217,21 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
         publish_logged(p, m, &mut publish_log, &ros.log, "lockstep progress").await;
     }
 
+    let mut diag_tick = tokio::time::interval(Duration::from_secs(1));
+    diag_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut window = DiagnosticsWindow::default();
+    let mut diag_log = RateLimited::new(Duration::from_secs(10));
     loop {
         let msg = tokio::select! {
+            _ = diag_tick.tick() => {
+                let status = window.status(&stage, started.elapsed().as_secs_f64());
+                let m = DiagnosticArray {
+                    header: Header::new(ros.clock.now().unwrap_or_default(), ""),
+                    status: vec![status],
+                };
+                publish_logged(&diag_pub, m, &mut diag_log, &ros.log, "/diagnostics").await;
+                continue;
+            }
             sig = &mut shutdown => {
                 ros.log.info(format!("{sig}: shutting down after {published} Imu messages"));
                 break;
