@@ -103,6 +103,29 @@ pub fn node_bin_dir() -> PathBuf {
     profile_dir()
 }
 
+/// The build command of every binary the flight-graph tests start.
+pub const FLY_GRAPH_BUILD: &str =
+    "-p fly_plant_node -p haltere_sensing_node -p rate_decoding_node \
+     -p behaviour_node -p flight_control_node -p haltere_cli --bins";
+
+/// The `haltere` binary, with the five node binaries of the flight graph
+/// (`fly_plant`, `haltere_sensing`, `rate_decoding`, `behaviour`,
+/// `flight_control`) beside it, where `haltere fly --graph` and `haltere
+/// launch` look for them; panics with the build command when one is
+/// missing.
+pub fn haltere_with_fly_nodes() -> PathBuf {
+    for name in [
+        "fly_plant",
+        "haltere_sensing",
+        "rate_decoding",
+        "behaviour",
+        "flight_control",
+    ] {
+        prebuilt(name, FLY_GRAPH_BUILD);
+    }
+    prebuilt("haltere", FLY_GRAPH_BUILD)
+}
+
 /// The two gyro nodes, running on one domain; SIGINT and reaped on drop.
 pub struct Graph {
     children: Vec<(String, Child)>,
