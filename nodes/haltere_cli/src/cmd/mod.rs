@@ -6,9 +6,9 @@ mod datasheet;
 mod decode;
 mod error_map;
 mod launch;
-mod supervise;
 mod play;
 mod record;
+mod supervise;
 mod trajectory;
 // Chapter 5 (closed-loop flight)
 mod campaign;
