@@ -9,8 +9,9 @@ Modes (ROS_DOMAIN_ID from the environment; run under `timeout -k`):
       roll = sin(5 pi t), pitch = sin(10 pi t), yaw = sin(15 pi t) rad/s
       (dissertation FRD axes; REP-103 FLU on the wire: x = roll,
       y = -pitch, z = -yaw), linear_acceleration (0, 0, 9.80665). It
-      subscribes /haltere/imu with the default QoS and writes what it sent
-      and what it received to OUT.json.
+      subscribes /haltere/imu and /diagnostics (diagnostic_msgs/
+      DiagnosticArray) with the default QoS and writes what it sent and what
+      it received to OUT.json ("diagnostics": every status received).
   graph OUT.json
       Waits until the graph shows our nodes and topics; writes what rclpy's
       graph API reports.
@@ -26,6 +27,7 @@ import time
 
 import rclpy
 from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Imu
 
 CONSTANT_FRD = (0.8, -0.5, 1.2)  # rad/s, roll, pitch, yaw (FRD)
@@ -64,6 +66,21 @@ def feed(node, out, rate_hz, constant_s, ch4_s):
         ),
         10,
     )
+    diagnostics = []
+
+    def on_diagnostics(m):
+        for st in m.status:
+            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
+            diagnostics.append(
+                {
+                    "level": level,
+                    "name": st.name,
+                    "message": st.message,
+                    "values": {kv.key: kv.value for kv in st.values},
+                }
+            )
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, 10)
     deadline = time.monotonic() + 40
     while time.monotonic() < deadline and (
         pub.get_subscription_count() < 1 or node.count_publishers("/haltere/imu") < 1
@@ -100,7 +117,7 @@ def feed(node, out, rate_hz, constant_s, ch4_s):
         rclpy.spin_once(node, timeout_sec=0)
     spin_for(node, 2.0)
     with open(out, "w") as f:
-        json.dump({"sent": sent, "received": received}, f)
+        json.dump({"sent": sent, "received": received, "diagnostics": diagnostics}, f)
     print(f"sent {len(sent)} received {len(received)}", flush=True)
     return 0
 

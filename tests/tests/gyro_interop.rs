@@ -374,3 +374,59 @@ fn cyclone_dds_participant_receives_haltere_imu() {
         "the Cyclone DDS reader failed:\n{text}"
     );
 }
+
+/// An rclpy subscriber reads `/diagnostics` from `rate_decoding` while the
+/// graph decodes: about 1 Hz, the gyro's status named, OK while afferents
+/// flow, with its input and output rates, the decoder, its calibration id
+/// and no refusals.
+#[test]
+fn rclpy_reads_the_gyro_diagnostics() {
+    let domain = 210;
+    let mut graph = Graph::start(domain, &[]);
+    let out = tmp("feed_diagnostics.json");
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "3.0", "0"],
+        domain,
+    )
+    .status()
+    .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    let v = read_json(&out);
+    let diagnostics = v["diagnostics"].as_array().unwrap();
+    let ours: Vec<&Value> = diagnostics
+        .iter()
+        .filter(|d| d["name"] == "rate_decoding: haltere gyro")
+        .collect();
+    eprintln!("{} statuses: {ours:?}", ours.len());
+    // 1.5 s of matching, 3 s of stream and 2 s after it: about 6.
+    assert!(ours.len() >= 3, "{diagnostics:?}");
+    let ok: Vec<&&Value> = ours.iter().filter(|d| d["level"] == 0).collect();
+    assert!(!ok.is_empty(), "no OK status: {ours:?}");
+    let rate = |d: &Value, k: &str| d["values"][k].as_str().unwrap().parse::<f64>().unwrap();
+    // The rates are what the nodes keep up with (200 Hz when they keep pace
+    // with the 1 kHz input; far less with debug builds on a loaded machine).
+    assert!(
+        ok.iter()
+            .any(|d| rate(d, "output_rate_hz") > 0.0 && rate(d, "input_rate_hz") > 0.0),
+        "{ok:?}"
+    );
+    for d in &ours {
+        let values = &d["values"];
+        assert!(!values["decoder"].as_str().unwrap().is_empty());
+        assert_eq!(values["calibration_id"].as_str().unwrap().len(), 16);
+        for k in [
+            "refused_invalid",
+            "refused_mismatch_dt",
+            "refused_mismatch_settings_hash",
+        ] {
+            assert_eq!(values[k], "0", "{k}: {d:?}");
+        }
+        assert!(
+            [0, 1].contains(&d["level"].as_u64().unwrap()),
+            "an ERROR status: {d:?}"
+        );
+    }
+}
