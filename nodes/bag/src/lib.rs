@@ -2,8 +2,11 @@
 //!
 //! * DDS-free: [`schema`] (the recordable types, every type of the flight
 //!   graph's topic contract, and their `ros2msg` schemas), [`metadata`]
-//!   (`metadata.yaml`, version 9), [`writer`] ([`BagWriter`]: one MCAP file,
-//!   profile `ros2`, CDR payloads) and [`reader`] ([`read_bag`]). [`cdr`]
+//!   (`metadata.yaml`, version 9), [`writer`] ([`BagWriter`]: MCAP files of
+//!   profile `ros2`, CDR payloads, chunks written whole so a crash loses
+//!   only the open one, optional zstd and splitting), [`reader`]
+//!   ([`read_bag`]) and [`reindex`] (`haltere reindex`: summaries and
+//!   `metadata.yaml` rebuilt from whatever MCAP is there). [`cdr`]
 //!   turns a mirror into the payload bytes and back (RustDDS's CDR, the
 //!   only part of this list that links ros2-client).
 //! * Over ros2-client: [`record`] (subscribe topics, store what arrives,
@@ -26,14 +29,16 @@ pub mod metadata;
 pub mod play;
 pub mod reader;
 pub mod record;
+pub mod reindex;
 pub mod schema;
 pub mod writer;
 
 pub mod cdr;
 
 pub use reader::{read_bag, Bag, BagMessage, BagTopic};
+pub use reindex::{reindex, ReindexOptions, ReindexReport};
 pub use schema::MsgType;
-pub use writer::{BagError, BagSummary, BagWriter, TopicId};
+pub use writer::{BagError, BagSummary, BagWriter, ChunkCompression, TopicId, WriteSettings};
 
 /// The domain to join: `--domain-id` if given (validated), else
 /// `ROS_DOMAIN_ID` (0 when unset).

@@ -31,7 +31,7 @@ impl BagTopic {
 
 /// `offered_qos_profiles` as stored: a YAML list (metadata version 9) or a
 /// YAML string holding one (versions 4–8, MCAP channel metadata).
-fn parse_qos(v: &serde_norway::Value) -> Vec<Qos> {
+pub(crate) fn parse_qos(v: &serde_norway::Value) -> Vec<Qos> {
     match v {
         serde_norway::Value::String(text) => serde_norway::from_str(text).unwrap_or_default(),
         serde_norway::Value::Sequence(_) => serde_norway::from_value(v.clone()).unwrap_or_default(),

@@ -12,7 +12,20 @@
 //! A receive-side task per topic re-serialises the typed message (see the
 //! crate docs, "Payload bytes") and hands it to the writer loop, which
 //! stamps nothing itself: the log time is the wall-clock receive time, as in
-//! rosbag2. The open MCAP chunk is flushed every [`FLUSH_PERIOD`].
+//! rosbag2.
+//!
+//! # What a crash loses
+//! The writer closes a chunk when it reaches [`RecordOptions::settings`]'
+//! chunk size, and the loop here closes the open one every
+//! [`RecordOptions::flush_interval`]; a closed chunk is written to the file
+//! whole and handed to the OS at once (see [`crate::writer`]). So a
+//! `kill -9` (or any other death of the process) loses the open chunk: the
+//! messages received in the last `min(flush interval, time to fill a
+//! chunk)`, plus the few still queued between the DDS receive tasks and the
+//! writer. The file is then left without a summary; `haltere reindex`
+//! rebuilds it. Every [`RecordOptions::fsync_interval`] the file is also
+//! fsynced, which bounds what a power loss or kernel crash loses to that
+//! interval plus the open chunk.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -24,11 +37,15 @@ use tokio::sync::mpsc;
 
 use crate::cdr::{to_cdr, with_msg_type};
 use crate::metadata::Qos;
-use crate::writer::{BagError, BagSummary, BagWriter, TopicId};
+use crate::writer::{BagError, BagSummary, BagWriter, TopicId, WriteSettings};
 use crate::MsgType;
 
-/// How often the open chunk is written out while recording.
+/// Default of [`RecordOptions::flush_interval`]: how often the open chunk
+/// is closed and written out while recording.
 pub const FLUSH_PERIOD: Duration = Duration::from_millis(500);
+
+/// Default of [`RecordOptions::fsync_interval`].
+pub const FSYNC_PERIOD: Duration = Duration::from_secs(1);
 
 /// The gyro topics recorded by default.
 pub const DEFAULT_TOPICS: [&str; 4] = [
@@ -77,6 +94,32 @@ pub struct RecordOptions {
     pub domain_id: u16,
     /// Node name of the recorder.
     pub node_name: String,
+    /// Chunking, compression, splitting.
+    pub settings: WriteSettings,
+    /// Close the open chunk (write it out) this often.
+    pub flush_interval: Duration,
+    /// fsync the file this often (None: never; the OS writes back on its
+    /// own).
+    pub fsync_interval: Option<Duration>,
+    /// Print a line to stderr each time chunks are written out: how many
+    /// messages are in the file, and the last log time among them.
+    pub log_flushes: bool,
+}
+
+impl RecordOptions {
+    /// Recording of `topics` into `dir` with the default settings.
+    pub fn new(dir: PathBuf, topics: Vec<(String, MsgType)>, domain_id: u16) -> RecordOptions {
+        RecordOptions {
+            dir,
+            topics,
+            domain_id,
+            node_name: "haltere_record".into(),
+            settings: WriteSettings::default(),
+            flush_interval: FLUSH_PERIOD,
+            fsync_interval: Some(FSYNC_PERIOD),
+            log_flushes: false,
+        }
+    }
 }
 
 /// Parses `TOPIC` (a known haltere topic) or `TOPIC:pkg/msg/Type`.
@@ -217,7 +260,15 @@ pub async fn record(
     if opts.topics.is_empty() {
         return Err(BagError::Invalid("no topics to record".into()));
     }
-    let mut writer = BagWriter::create(&opts.dir)?;
+    if opts.flush_interval.is_zero() {
+        return Err(BagError::Invalid("flush interval 0: must be > 0".into()));
+    }
+    if opts.fsync_interval.is_some_and(|d| d.is_zero()) {
+        return Err(BagError::Invalid(
+            "fsync interval 0: leave it unset not to fsync".into(),
+        ));
+    }
+    let mut writer = BagWriter::create_with(&opts.dir, opts.settings.clone())?;
     let context = haltere_ros::dds_context(opts.domain_id).map_err(BagError::Ros)?;
     let mut node = context
         .new_node(
@@ -235,8 +286,25 @@ pub async fn record(
     drop(tx);
 
     tokio::pin!(stop);
-    let mut flush = tokio::time::interval(FLUSH_PERIOD);
+    let mut flush = tokio::time::interval(opts.flush_interval);
+    flush.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // A period that never fires when fsync is off.
+    let mut fsync = tokio::time::interval(opts.fsync_interval.unwrap_or(Duration::from_secs(3600)));
+    fsync.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut dirty = false;
+    let mut synced = 0;
+    let mut logged = 0;
+    let log = |w: &BagWriter, logged: &mut u64| {
+        if opts.log_flushes && w.closed_message_count() != *logged {
+            *logged = w.closed_message_count();
+            eprintln!(
+                "haltere record: flushed {} messages, last log time {} ns, file {}",
+                logged,
+                w.closed_last_log_time_ns().unwrap_or(0),
+                w.file_names().last().map(String::as_str).unwrap_or("")
+            );
+        }
+    };
     loop {
         tokio::select! {
             _ = &mut stop => break,
@@ -244,6 +312,7 @@ pub async fn record(
                 Some(m) => {
                     writer.write(m.topic, m.log_time_ns, m.log_time_ns, &m.cdr)?;
                     dirty = true;
+                    log(&writer, &mut logged);
                 }
                 None => break,
             },
@@ -251,6 +320,13 @@ pub async fn record(
                 if dirty {
                     writer.flush()?;
                     dirty = false;
+                    log(&writer, &mut logged);
+                }
+            }
+            _ = fsync.tick() => {
+                if opts.fsync_interval.is_some() && writer.closed_message_count() != synced {
+                    synced = writer.closed_message_count();
+                    writer.sync()?;
                 }
             }
         }

@@ -8,6 +8,7 @@ mod error_map;
 mod launch;
 mod play;
 mod record;
+mod reindex;
 mod supervise;
 mod trajectory;
 // Chapter 5 (closed-loop flight)
@@ -35,6 +36,8 @@ pub enum Command {
     Record(record::RecordArgs),
     /// Republish a rosbag2 MCAP directory with its original timing (optionally /clock)
     Play(play::PlayArgs),
+    /// Rebuild metadata.yaml and the MCAP summaries of a bag, also one cut off by a crash
+    Reindex(reindex::ReindexArgs),
     /// Ch. 4 sensing chain: campaniform encoding and rate decoding, Figs. 4-4 and 4-6 to 4-8
     Decode(decode::DecodeArgs),
     /// Calibrate a rate decoder and write its constants (JSON) for --calibration
@@ -66,6 +69,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Launch(a) => launch::run(a),
         Command::Record(a) => record::run(a),
         Command::Play(a) => play::run(a),
+        Command::Reindex(a) => reindex::run(a),
         Command::Decode(a) => decode::run_cmd(a),
         Command::Datasheet(a) => datasheet::run_cmd(a),
         Command::Calibrate(a) => calibrate::run(a),
