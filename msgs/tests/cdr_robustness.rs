@@ -32,9 +32,10 @@
 //! `PROPTEST_CASES=1000000 nice -n 19 cargo test -p haltere_msgs --test
 //! cdr_robustness -- survive --test-threads 1` (15 min here).
 //! Last long runs: 10⁶ cases per type, all passed, 909 s nice'd on the
-//! shared 2-core machine, largest decode peak 7.2 kB; fuzzing 900 s, 15.3 M
-//! inputs (each decoded as all 10 types) under `-malloc_limit_mb=1`, no
-//! finding.
+//! shared 2-core machine, largest decode peak 7.2 kB (HaltereAfferents again
+//! after it gained `beat_freq_hz` and `settings_hash`: 156 s, passed);
+//! fuzzing 900 s, 15.3 M inputs (each decoded as all 10 types) under
+//! `-malloc_limit_mb=1`, no finding.
 //!
 //! The fuzz corpus of `fuzz/` (cargo-fuzz, nightly) is replayed here on
 //! stable: [`fuzz_corpus_decodes_within_bounds`].
