@@ -669,3 +669,31 @@ fn reindex_refuses_what_is_not_a_bag() {
     let e = reindex(&tmp.path().join("x.mcap"), &ReindexOptions::default()).unwrap_err();
     assert!(e.to_string().contains("not a directory"), "{e}");
 }
+
+#[test]
+fn a_damaged_chunk_is_skipped_and_the_rest_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("torn");
+    let msgs = stream(300);
+    write(&src, settings(4096, ChunkCompression::None), &msgs)
+        .finish()
+        .unwrap();
+    let file = src.join("torn_0.mcap");
+    let lay = layout(&file);
+    let (s, e, ref ends) = lay.chunks[3];
+    let mut bytes = std::fs::read(&file).unwrap();
+    bytes[((s + e) / 2) as usize] ^= 0x5a; // a torn page inside chunk 3's records
+    std::fs::write(&file, &bytes).unwrap();
+    std::fs::remove_file(src.join("metadata.yaml")).unwrap();
+    let r = reindex(&src, &ReindexOptions::default()).unwrap();
+    let f = &r.files[0];
+    assert_eq!(f.damaged_chunks, 1, "{f:?}");
+    assert!(f.rewritten && !f.complete);
+    let before: usize = lay.chunks[..3].iter().map(|c| c.2.len()).sum();
+    let expected: Vec<Sent> = msgs[..before]
+        .iter()
+        .chain(&msgs[before + ends.len()..])
+        .cloned()
+        .collect();
+    check_ours(&src, &expected);
+}
