@@ -137,8 +137,16 @@ pub fn read_bag(dir: &Path) -> Result<Bag, BagError> {
             path: file.clone(),
             source,
         })?;
-        for m in mcap::MessageStream::new(&buf)? {
-            let m = m?;
+        let unreadable = |e: mcap::McapError| {
+            BagError::Invalid(format!(
+                "{}: {e}; if the recording was cut off (a crash, kill -9), \
+                 run `haltere reindex {}` first",
+                file.display(),
+                root.display()
+            ))
+        };
+        for m in mcap::MessageStream::new(&buf).map_err(unreadable)? {
+            let m = m.map_err(unreadable)?;
             let index = match topics.iter().position(|t| t.name == m.channel.topic) {
                 Some(i) => i,
                 None => {

@@ -697,3 +697,17 @@ fn a_damaged_chunk_is_skipped_and_the_rest_kept() {
         .collect();
     check_ours(&src, &expected);
 }
+
+#[test]
+fn reading_a_cut_bag_says_to_reindex() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("unread");
+    let msgs = stream(100);
+    let mut w = write(&dir, settings(4096, ChunkCompression::None), &msgs);
+    w.flush().unwrap();
+    std::mem::forget(w);
+    let e = read_bag(&dir).unwrap_err().to_string();
+    assert!(e.contains("haltere reindex"), "{e}");
+    reindex(&dir, &ReindexOptions::default()).unwrap();
+    assert_eq!(read_bag(&dir).unwrap().messages.len(), msgs.len());
+}
