@@ -808,7 +808,13 @@ async fn free_run(
             Some(req) = pauses.next() => match req {
                 Ok((id, SetBoolRequest { data })) => {
                     if paused && !data {
-                        anchor = (Instant::now(), ticks);
+                        // Time stood still: so did the wrench time-out.
+                        let now = Instant::now();
+                        anchor = (now, ticks);
+                        since = now;
+                        if let Some((_, t)) = last_wrench.as_mut() {
+                            *t = now;
+                        }
                     }
                     paused = data;
                     let what = if data { "paused: time holds" } else { "running again" };
