@@ -188,6 +188,7 @@ pub struct GraphFiles {
     pub species: PathBuf,
     pub params: PathBuf,
     pub log: PathBuf,
+    pub timing: PathBuf,
 }
 
 impl GraphFiles {
@@ -210,6 +211,7 @@ impl GraphFiles {
             species: dir.join("species.yaml"),
             params: dir.join("fly.params.yaml"),
             log: dir.join("nodes.log"),
+            timing: dir.join("timing.json"),
         };
         scenario
             .save_yaml(&files.scenario)
@@ -267,6 +269,9 @@ struct Collected {
     /// Messages that did not decode, and the first reason.
     undecodable: u64,
     first_bad: Option<String>,
+    /// When step 0's odometry and the final state arrived.
+    first_odom_at: Option<Instant>,
+    end_at: Option<Instant>,
 }
 
 /// One collected message (boxed where large).
@@ -287,6 +292,9 @@ impl Collected {
         match m {
             In::Odom(o) => {
                 self.latest_ns = self.latest_ns.max(o.header.stamp.as_nanos());
+                if o.header.stamp.as_nanos() == 0 {
+                    self.first_odom_at.get_or_insert_with(Instant::now);
+                }
                 self.odom.push(*o);
             }
             In::Truth(i) => self.truth.push(*i),
@@ -294,6 +302,7 @@ impl Collected {
                 Some(s) => {
                     if s.outcome.is_some() && self.end.is_none() {
                         self.end = Some(s.clone());
+                        self.end_at = Some(Instant::now());
                     }
                     self.status.push(s);
                 }
@@ -514,10 +523,47 @@ pub fn fly(
     rt.shutdown_timeout(Duration::from_millis(200));
     let collected = collected?;
     let wall = t0.elapsed().as_secs_f64();
+    let timing = Timing::of(&collected, t0, wall);
+    crate::output::write_json(&files.timing, &timing)?;
     Ok((
         collected.into_flight(scenario, cfg, period_ns, record_every, halteres),
         wall,
     ))
+}
+
+/// How long a graph run took (`<out>/graph/timing.json`, read by
+/// `scripts/bench_fly_graph.sh`).
+#[derive(serde::Serialize)]
+struct Timing {
+    /// Sim time flown, s.
+    sim_s: f64,
+    /// Wall time from the start of `haltere fly --graph` to the end of it, s.
+    wall_total_s: f64,
+    /// Wall time from the start until step 0 arrived (node start-up,
+    /// discovery, calibration), s.
+    wall_startup_s: f64,
+    /// Wall time from step 0 to the final state, s.
+    wall_flight_s: f64,
+    /// `sim_s / wall_flight_s`: lockstep throughput.
+    sim_s_per_wall_s: f64,
+}
+
+impl Timing {
+    fn of(c: &Collected, t0: Instant, wall_total_s: f64) -> Timing {
+        let sim_s = c.end.as_ref().map_or(0.0, |e| e.t_ns as f64 * 1e-9);
+        let (start, end) = (
+            c.first_odom_at.unwrap_or(t0),
+            c.end_at.unwrap_or_else(Instant::now),
+        );
+        let wall_flight_s = end.saturating_duration_since(start).as_secs_f64();
+        Timing {
+            sim_s,
+            wall_total_s,
+            wall_startup_s: start.saturating_duration_since(t0).as_secs_f64(),
+            wall_flight_s,
+            sim_s_per_wall_s: sim_s / wall_flight_s.max(1e-9),
+        }
+    }
 }
 
 /// The terminal and log-file sink of the nodes' output.
