@@ -7,7 +7,7 @@
 #
 #     scripts/bench_fly_graph.sh --reps 3 --skip-free-run
 #
-# It uses ROS_DOMAIN_ID 196-198. Results: a markdown table on stdout and
+# It uses ROS_DOMAIN_ID 195-199. Results: a markdown table on stdout and
 # target/bench_fly_graph/results.json.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."

@@ -1,4 +1,4 @@
-"""rclpy peers of the free-run fly graph tests (tests/tests/fly_teleop.rs).
+"""rclpy peers of the fly graph tests (tests/tests/fly_teleop.rs, fly_graph.rs).
 
 Modes (ROS_DOMAIN_ID from the environment; run under `timeout -k`):
 
@@ -24,6 +24,10 @@ Modes (ROS_DOMAIN_ID from the environment; run under `timeout -k`):
       one, and an Imu on /fly/imu/truth stamped 1 s before the latest one;
       writes the odometry it saw and when each bad input went out (the stamp
       of the latest odometry then).
+  late OUT.json SECONDS
+      Joins late: subscribes /fly/odom, /fly/imu/truth and /fly/state with
+      the lockstep QoS (reliable, transient-local, keep-last 1000) and writes
+      the stamps (ns) it got on each within SECONDS.
 """
 
 import json
@@ -214,6 +218,30 @@ def bad(node, out):
     print(f"bad: {len(w.odom)} odometry samples, sent {sent}", flush=True)
 
 
+def late(node, out, seconds):
+    qos = QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    got = {"/fly/odom": [], "/fly/imu/truth": [], "/fly/state": []}
+    node.create_subscription(
+        Odometry, "/fly/odom", lambda m: got["/fly/odom"].append(stamp_ns(m.header.stamp)), qos
+    )
+    node.create_subscription(
+        Imu, "/fly/imu/truth", lambda m: got["/fly/imu/truth"].append(stamp_ns(m.header.stamp)), qos
+    )
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    def on_state(m):
+        kv = {v.key: v.value for v in m.values}
+        got["/fly/state"].append(int(kv.get("t_ns", "-1")))
+
+    node.create_subscription(DiagnosticStatus, "/fly/state", on_state, qos)
+    spin_for(node, seconds)
+    with open(out, "w") as f:
+        json.dump(got, f)
+    print(f"late: {got}", flush=True)
+
+
 def main():
     mode, out = sys.argv[1], sys.argv[2]
     rclpy.init()
@@ -225,6 +253,8 @@ def main():
             climb(node, out, float(sys.argv[3]), float(sys.argv[4]))
         elif mode == "bad":
             bad(node, out)
+        elif mode == "late":
+            late(node, out, float(sys.argv[3]))
         else:
             raise SystemExit(f"unknown mode {mode!r}")
     finally:

@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use haltere_system_tests::haltere_with_fly_nodes;
+use haltere_system_tests::{haltere_with_fly_nodes, python, repo_root};
 use serde_json::Value;
 
 fn tmp(name: &str) -> PathBuf {
@@ -262,4 +262,74 @@ fn a_silent_peer_ends_the_graph_run_with_the_plants_error() {
             "no line of {node} in nodes.log:\n{log}"
         );
     }
+}
+
+/// The lockstep QoS gives a reader that joins late the steps it missed (how
+/// the collector of `haltere fly --graph` gets step 0 whenever it matches):
+/// the plant alone in lockstep publishes step 0 and waits for its wrench; an
+/// rclpy reader with the lockstep QoS (reliable, transient-local, keep-last
+/// 1000) started seconds later still receives step 0's odometry, Imu and
+/// state.
+#[test]
+fn a_late_lockstep_reader_still_gets_step_0() {
+    let domain = 189;
+    let log = tmp("late_plant.log");
+    let out = std::fs::File::create(&log).unwrap();
+    let mut plant = Command::new(haltere_with_fly_nodes().with_file_name("fly_plant"))
+        .arg("--ros-args")
+        .arg("--params-file")
+        .arg(repo_root().join("launch_configs/params/fly.params.yaml"))
+        .args([
+            "-p",
+            "mode:=lockstep",
+            "-p",
+            "lockstep.start_timeout_s:=60.0",
+        ])
+        .arg("-p")
+        .arg(format!(
+            "scenario_file:={}",
+            repo_root().join("tests/data/open_arena.yaml").display()
+        ))
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .stdin(Stdio::null())
+        .stdout(out.try_clone().unwrap())
+        .stderr(out)
+        .spawn()
+        .unwrap();
+    // Step 0 goes out right after this line; give it a second more.
+    let t0 = std::time::Instant::now();
+    while !std::fs::read_to_string(&log)
+        .unwrap()
+        .contains("lockstep mode")
+    {
+        assert!(t0.elapsed().as_secs() < 30, "the plant did not start");
+        assert!(plant.try_wait().unwrap().is_none(), "the plant exited");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let json = tmp("late.json");
+    let o = python(
+        60,
+        "fly_teleop.py",
+        &["late", json.to_str().unwrap(), "4"],
+        domain,
+    )
+    .stdin(Stdio::null())
+    .output()
+    .unwrap();
+    unsafe {
+        libc::kill(plant.id() as i32, libc::SIGINT);
+    }
+    let status = plant.wait().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for topic in ["/fly/odom", "/fly/imu/truth", "/fly/state"] {
+        assert_eq!(v[topic], serde_json::json!([0]), "{topic}: {v}");
+    }
+    assert_eq!(
+        status.code(),
+        Some(0),
+        "{}",
+        std::fs::read_to_string(&log).unwrap()
+    );
 }

@@ -191,7 +191,7 @@ fn graph(scenario: &Path, config: &Path, domain: u16, out: &Path) -> Value {
 fn lockstep(o: &Opts, results: &mut Value) {
     let (sc, sc_path) = scenario(&o.out, o.sim_s);
     println!(
-        "## Lockstep throughput: {} s of {:?}, {} runs each (interleaved)\n",
+        "## Lockstep throughput: {} s of {:?}, {} runs each (embedded and graph alternating)\n",
         o.sim_s, sc.name, o.reps
     );
     println!("| exchange | embedded (sim s / wall s) | graph (sim s / wall s) | embedded / graph | graph start-up (s) |");
@@ -300,52 +300,63 @@ fn free_run_once(
             .collect()
     };
     let seconds = o.free_run_s;
-    let (samples, cpu0, cpu1) = rt.block_on(async {
-        let ctx = haltere_ros::dds_context(domain).unwrap();
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/", "bench_clock").unwrap(),
-                NodeOptions::new().enable_rosout(false),
+    let (samples, cpu0, cpu1) = rt
+        .block_on(async {
+            let ctx = haltere_ros::dds_context(domain).unwrap();
+            let mut node = ctx
+                .new_node(
+                    NodeName::new("/", "bench_clock").unwrap(),
+                    NodeOptions::new().enable_rosout(false),
+                )
+                .unwrap();
+            tokio::spawn(node.spinner().unwrap().spin());
+            let topic = node
+                .create_topic(
+                    &Name::new("/", "clock").unwrap(),
+                    Clock::message_type_name(),
+                    &haltere_ros::qos::clock_subscription(),
+                )
+                .unwrap();
+            let sub = node.create_subscription::<Clock>(&topic, None).unwrap();
+            let mut stream = Box::pin(sub.async_stream());
+            let mut out: Vec<(Instant, i64)> = Vec::new();
+            let mut cpu0 = None;
+            loop {
+                let next = tokio::time::timeout(Duration::from_secs(30), stream.next()).await;
+                let Ok(Some(Ok((m, _)))) = next else {
+                    return None;
+                };
+                let now = Instant::now();
+                let t = m.clock.as_nanos();
+                if out.last().is_some_and(|&(_, last)| t <= last) {
+                    continue;
+                }
+                // The flight starts with the first wrench: from 0.5 s of sim
+                // time on, every node is up and the window is steady.
+                if t >= 500_000_000 && cpu0.is_none() {
+                    cpu0 = Some((now, ticks(&pids)));
+                }
+                if cpu0.is_some() {
+                    out.push((now, t));
+                }
+                if t as f64 * 1e-9 >= seconds + 0.5 {
+                    break;
+                }
+            }
+            let cpu1 = (Instant::now(), ticks(&pids));
+            node.stop_spinner();
+            Some((out, cpu0.unwrap(), cpu1))
+        })
+        .unwrap_or_else(|| {
+            unsafe {
+                libc::kill(launch.id() as i32, libc::SIGINT);
+            }
+            let _ = launch.wait();
+            panic!(
+                "no /clock for 30 s (or it ended); haltere launch said:\n{}",
+                lines.lock().unwrap().join("\n")
             )
-            .unwrap();
-        tokio::spawn(node.spinner().unwrap().spin());
-        let topic = node
-            .create_topic(
-                &Name::new("/", "clock").unwrap(),
-                Clock::message_type_name(),
-                &haltere_ros::qos::clock_subscription(),
-            )
-            .unwrap();
-        let sub = node.create_subscription::<Clock>(&topic, None).unwrap();
-        let mut stream = Box::pin(sub.async_stream());
-        let mut out: Vec<(Instant, i64)> = Vec::new();
-        let mut cpu0 = None;
-        loop {
-            let next = tokio::time::timeout(Duration::from_secs(30), stream.next()).await;
-            let Ok(Some(Ok((m, _)))) = next else {
-                panic!("no /clock for 30 s (or it ended)");
-            };
-            let now = Instant::now();
-            let t = m.clock.as_nanos();
-            if out.last().is_some_and(|&(_, last)| t <= last) {
-                continue;
-            }
-            // The flight starts with the first wrench: from 0.5 s of sim
-            // time on, every node is up and the window is steady.
-            if t >= 500_000_000 && cpu0.is_none() {
-                cpu0 = Some((now, ticks(&pids)));
-            }
-            if cpu0.is_some() {
-                out.push((now, t));
-            }
-            if t as f64 * 1e-9 >= seconds + 0.5 {
-                break;
-            }
-        }
-        let cpu1 = (Instant::now(), ticks(&pids));
-        node.stop_spinner();
-        (out, cpu0.unwrap(), cpu1)
-    });
+        });
     unsafe {
         libc::kill(launch.id() as i32, libc::SIGINT);
     }
@@ -384,7 +395,8 @@ fn free_run(o: &Opts, results: &mut Value) {
         .unwrap();
     let mut runs = Vec::new();
     for rep in 0..o.free_run_reps {
-        let r = free_run_once(o, &rt, &sc_path, 198);
+        // A fresh domain per run: no discovery state of the last one.
+        let r = free_run_once(o, &rt, &sc_path, [198, 199, 195][rep % 3]);
         eprintln!("free-run {rep}: {r:?}");
         runs.push(r);
     }

@@ -253,7 +253,6 @@ fn unsupported(cfg: &SimConfig) -> Option<String> {
 #[derive(Default)]
 struct Collected {
     odom: Vec<Odometry>,
-    truth: Vec<Imu>,
     status: Vec<PlantStatus>,
     nav: Vec<NavCommand>,
     debug: Vec<ControlDebug>,
@@ -277,7 +276,6 @@ struct Collected {
 /// One collected message (boxed where large).
 enum In {
     Odom(Box<Odometry>),
-    Truth(Box<Imu>),
     State(DiagnosticStatus),
     Nav(NavCommand),
     Debug(ControlDebug),
@@ -297,7 +295,6 @@ impl Collected {
                 }
                 self.odom.push(*o);
             }
-            In::Truth(i) => self.truth.push(*i),
             In::State(d) => match PlantStatus::from_diagnostic(&d) {
                 Some(s) => {
                     if s.outcome.is_some() && self.end.is_none() {
@@ -340,14 +337,6 @@ impl Collected {
                 "/fly/odom",
                 distinct(
                     &mut self.odom.iter().map(|m| m.header.stamp.as_nanos()),
-                    t_end,
-                ),
-                steps + 1,
-            ),
-            (
-                "/fly/imu/truth",
-                distinct(
-                    &mut self.truth.iter().map(|m| m.header.stamp.as_nanos()),
                     t_end,
                 ),
                 steps + 1,
@@ -420,12 +409,20 @@ impl Collected {
         {
             rec.odometry(m);
         }
+        // The truth Imu's angular velocity is the odometry's twist: the plant
+        // stage writes both from the same state with the same conversion
+        // (`PlantStage::imu`, `PlantStage::odometry`), so the collector reads
+        // only `/fly/odom` (one 1 kHz topic less on the 2 cores).
         for m in self
-            .truth
+            .odom
             .iter()
             .filter(|m| m.header.stamp.as_nanos() <= t_end)
         {
-            rec.truth(m);
+            rec.truth(&Imu {
+                header: m.header.clone(),
+                angular_velocity: m.twist.twist.angular,
+                ..Imu::default()
+            });
         }
         for s in self.status.iter().filter(|s| s.t_ns <= t_end) {
             rec.status(s);
@@ -602,7 +599,6 @@ async fn run_graph(
             .spin(),
     );
     let odom = subscribe::<Odometry>(&mut node, "/fly/odom")?;
-    let truth = subscribe::<Imu>(&mut node, "/fly/imu/truth")?;
     let state = subscribe::<DiagnosticStatus>(&mut node, "/fly/state")?;
     let nav = subscribe::<NavCommand>(&mut node, "/fly/nav_command")?;
     let debug = subscribe::<ControlDebug>(&mut node, "/fly/control_debug")?;
@@ -621,10 +617,6 @@ async fn run_graph(
     let mut inputs = select_all(vec![
         odom.async_stream()
             .map(|r| lift(r, |m| In::Odom(Box::new(m))))
-            .boxed_local(),
-        truth
-            .async_stream()
-            .map(|r| lift(r, |m| In::Truth(Box::new(m))))
             .boxed_local(),
         state
             .async_stream()
