@@ -381,7 +381,7 @@ fn cyclone_dds_participant_receives_haltere_imu() {
 /// and no refusals.
 #[test]
 fn rclpy_reads_the_gyro_diagnostics() {
-    let domain = 210;
+    let domain = 90;
     let mut graph = Graph::start(domain, &[]);
     let out = tmp("feed_diagnostics.json");
     let status = python(

@@ -14,8 +14,9 @@
 //!    the largest minus the smallest `(wall − wall₀) − (sim − sim₀)`).
 //!
 //! The flight is random arena 1 (`launch_configs/scenarios/arena_seed1.yaml`)
-//! with a 6 mm capture radius, so that the fly keeps flying (it searches the
-//! target for the whole of a 40 s scenario instead of reaching it at 7.7 s).
+//! with a 6 mm capture radius (0.1 mm in free-run, whose flights differ
+//! from run to run), so that the fly keeps flying: it searches the target
+//! for the whole flight instead of reaching it at 7.7 s.
 //!
 //! Options (after `--`): `--reps N` (default 5), `--sim-s S` lockstep flight
 //! length (default 10), `--free-run-s S` (default 30), `--free-run-reps N`
@@ -135,15 +136,19 @@ fn fmt(xs: &[f64], digits: usize) -> String {
     format!("{m:.digits$} [{lo:.digits$}, {hi:.digits$}]")
 }
 
-/// The bench scenario: arena 1 with a 6 mm capture radius, `duration_s`.
-fn scenario(dir: &Path, duration_s: f64) -> (Scenario, PathBuf) {
+/// The bench scenario: arena 1 with a capture radius of `capture_m`,
+/// `duration_s`.
+fn scenario(dir: &Path, duration_s: f64, capture_m: f64) -> (Scenario, PathBuf) {
     let mut s =
         Scenario::from_yaml_file(repo_root().join("launch_configs/scenarios/arena_seed1.yaml"))
             .expect("arena_seed1.yaml");
-    s.capture_radius_m = 0.006;
+    s.capture_radius_m = capture_m;
     s.duration_s = duration_s;
-    s.name = format!("arena 1, 6 mm capture radius, {duration_s} s (bench)");
-    let p = dir.join(format!("bench_scenario_{duration_s}s.yaml"));
+    s.name = format!(
+        "arena 1, {} mm capture radius, {duration_s} s (bench)",
+        capture_m * 1e3
+    );
+    let p = dir.join(format!("bench_scenario_{duration_s}s_{capture_m}m.yaml"));
     s.save_yaml(&p).unwrap();
     (s, p)
 }
@@ -167,8 +172,35 @@ fn embedded(sc: &Scenario, cfg: &SimConfig, cal: &HaltereCalibration) -> (f64, f
 }
 
 /// One `haltere fly --graph` flight: its timing.json.
+/// Busy jiffies of the whole machine (user, nice, system, irq, softirq,
+/// steal of `/proc/stat`).
+fn machine_busy() -> u64 {
+    let s = std::fs::read_to_string("/proc/stat").unwrap();
+    let f: Vec<u64> = s
+        .lines()
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .skip(1)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    f[0] + f[1] + f[2] + f[5] + f[6] + f[7]
+}
+
+/// CPU time of every reaped descendant of this process, s.
+fn children_cpu_s() -> f64 {
+    let mut r: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut r) };
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(r.ru_utime) + t(r.ru_stime)
+}
+
+/// One `haltere fly --graph` flight: its timing.json, with `others_pct`
+/// added: the CPU the rest of the machine used meanwhile (% of one core;
+/// all but `haltere` and its nodes).
 fn graph(scenario: &Path, config: &Path, domain: u16, out: &Path) -> Value {
     let _ = std::fs::remove_dir_all(out);
+    let (busy0, ours0, t0) = (machine_busy(), children_cpu_s(), Instant::now());
     let o = Command::new(haltere())
         .arg("fly")
         .arg("--scenario")
@@ -185,11 +217,18 @@ fn graph(scenario: &Path, config: &Path, domain: u16, out: &Path) -> Value {
         "haltere fly --graph failed:\n{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    serde_json::from_str(&std::fs::read_to_string(out.join("graph/timing.json")).unwrap()).unwrap()
+    let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let wall = t0.elapsed().as_secs_f64();
+    let others = ((machine_busy() - busy0) as f64 / tick - (children_cpu_s() - ours0)) / wall;
+    let mut t: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("graph/timing.json")).unwrap())
+            .unwrap();
+    t["others_pct"] = json!((others * 100.0).max(0.0));
+    t
 }
 
 fn lockstep(o: &Opts, results: &mut Value) {
-    let (sc, sc_path) = scenario(&o.out, o.sim_s);
+    let (sc, sc_path) = scenario(&o.out, o.sim_s, 0.006);
     println!(
         "## Lockstep throughput: {} s of {:?}, {} runs each (embedded and graph alternating)\n",
         o.sim_s, sc.name, o.reps
@@ -214,7 +253,11 @@ fn lockstep(o: &Opts, results: &mut Value) {
                 (sim_g - sim_e).abs() < 1e-9,
                 "the graph flew {sim_g} s, the embedded run {sim_e} s"
             );
-            eprintln!("{label} run {rep}: embedded {e:.1}, graph {g:.3} sim s / wall s");
+            let others = t["others_pct"].as_f64().unwrap();
+            eprintln!(
+                "{label} run {rep}: embedded {e:.1}, graph {g:.3} sim s / wall s \
+                 (other processes meanwhile: {others:.0} % of a core)"
+            );
             emb.push(e);
             gr.push(g);
             ratio.push(e / g);
@@ -231,6 +274,27 @@ fn lockstep(o: &Opts, results: &mut Value) {
             json!({"embedded": emb, "graph": gr, "ratio": ratio, "startup_s": startup});
     }
     println!();
+}
+
+/// A `haltere launch` child, stopped with SIGINT (and reaped) on drop, on
+/// a panic too.
+struct Stopper(std::process::Child);
+
+impl Stopper {
+    fn stop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            unsafe {
+                libc::kill(self.0.id() as i32, libc::SIGINT);
+            }
+        }
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for Stopper {
+    fn drop(&mut self) {
+        self.stop();
+    }
 }
 
 /// utime + stime of `pid`, clock ticks.
@@ -251,19 +315,27 @@ fn free_run_once(
     scenario: &Path,
     domain: u16,
 ) -> (Vec<(String, f64)>, f64, f64, usize) {
-    let mut launch = Command::new(haltere())
-        .arg("launch")
+    let mut cmd = Command::new(haltere());
+    cmd.arg("launch")
         .arg(repo_root().join("launch_configs/fly.yaml"))
         .args(["--domain-id", &domain.to_string()])
         .arg("--scenario")
         .arg(scenario)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    // SIGTERM (which launch takes as SIGINT: it stops its nodes) when this
+    // bench dies, so that no graph outlives it.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let mut launch = Stopper(cmd.spawn().unwrap());
     let lines = Arc::new(Mutex::new(Vec::<String>::new()));
-    let err = launch.stderr.take().unwrap();
+    let err = launch.0.stderr.take().unwrap();
     let l2 = lines.clone();
     let reader = std::thread::spawn(move || {
         for line in BufReader::new(err).lines().map_while(Result::ok) {
@@ -348,19 +420,13 @@ fn free_run_once(
             Some((out, cpu0.unwrap(), cpu1))
         })
         .unwrap_or_else(|| {
-            unsafe {
-                libc::kill(launch.id() as i32, libc::SIGINT);
-            }
-            let _ = launch.wait();
+            launch.stop();
             panic!(
                 "no /clock for 30 s (or it ended); haltere launch said:\n{}",
                 lines.lock().unwrap().join("\n")
             )
         });
-    unsafe {
-        libc::kill(launch.id() as i32, libc::SIGINT);
-    }
-    let _ = launch.wait();
+    launch.stop();
     let _ = reader.join();
     let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
     let window = cpu1.0.duration_since(cpu0.0).as_secs_f64();
@@ -387,7 +453,9 @@ fn free_run_once(
 }
 
 fn free_run(o: &Opts, results: &mut Value) {
-    let (_, sc_path) = scenario(&o.out, o.free_run_s + 10.0);
+    // Free-run flights differ from run to run: with 6 mm the fly reached
+    // the target at 8.7 s in one; 0.1 mm keeps it searching.
+    let (_, sc_path) = scenario(&o.out, o.free_run_s + 10.0, 1e-4);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()

@@ -64,7 +64,7 @@ pub struct GraphOptions {
     #[arg(long)]
     pub graph: bool,
     /// DDS domain of the graph run (0..=232; default: a private one,
-    /// 200 + pid mod 33, so two runs do not cross; ROS_DOMAIN_ID is ignored)
+    /// 210 + pid mod 23, so two runs do not cross; ROS_DOMAIN_ID is ignored)
     #[arg(long, requires = "graph")]
     pub domain_id: Option<u16>,
     /// Show every line the nodes log on the terminal (default: warnings and
@@ -92,11 +92,12 @@ pub const NODES: [(&str, &str); 5] = [
     ("flight_control", "flight_control"),
 ];
 
-/// The default domain of a graph run: 200 + pid mod 33, i.e. 200..=232,
-/// above the domains the tests use (60–199), so that concurrent runs of
-/// different processes rarely share one (pass `--domain-id` to be sure).
+/// The default domain of a graph run: 210 + pid mod 23, i.e. 210..=232,
+/// above the domains the tests and benchmarks use (60–209), so that
+/// concurrent runs of different processes rarely share one (pass
+/// `--domain-id` to be sure).
 pub fn private_domain() -> u16 {
-    200 + (std::process::id() % 33) as u16
+    210 + (std::process::id() % 23) as u16
 }
 
 /// How long the halteres may take to drain after the plant's last step.
