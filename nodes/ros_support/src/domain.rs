@@ -84,11 +84,19 @@ pub fn discovery_range_from_env() -> Result<DiscoveryRange, DomainIdError> {
     )
 }
 
+/// The participant lease every haltere process announces (RustDDS's default:
+/// 50 s). A peer that dies without saying goodbye (`kill -9`) is dropped by the
+/// others, and its readers and writers unmatched, 3–3.6 s after its last SPDP
+/// announcement (sent every 0.6 s): `docs/ros.md`, "Crashes and restarts".
+pub const PARTICIPANT_LEASE: std::time::Duration = std::time::Duration::from_secs(3);
+
 /// The RustDDS participant every haltere process uses on `domain_id`:
 /// loopback only under `LOCALHOST`, and no user-traffic multicast (unicast
 /// delivery only; SPDP discovery multicast as usual).
 pub fn participant_builder(domain_id: u16, range: DiscoveryRange) -> DomainParticipantBuilder {
-    let builder = DomainParticipantBuilder::new(domain_id).user_traffic_multicast(false);
+    let builder = DomainParticipantBuilder::new(domain_id)
+        .user_traffic_multicast(false)
+        .participant_lease_duration(PARTICIPANT_LEASE);
     match range {
         DiscoveryRange::Localhost => {
             builder.with_only_networks([std::net::IpAddr::from([127, 0, 0, 1])])
@@ -100,8 +108,16 @@ pub fn participant_builder(domain_id: u16, range: DiscoveryRange) -> DomainParti
 /// A ros2-client context on `domain_id` with the discovery range of the
 /// environment; the error says what failed.
 pub fn dds_context(domain_id: u16) -> Result<Context, String> {
+    dds_context_in_enclave(domain_id, None)
+}
+
+/// [`dds_context`] for a process whose SROS2 enclave is `enclave` (a node's
+/// `--enclave`): secured as `ROS_SECURITY_*` say ([`crate::security`]).
+pub fn dds_context_in_enclave(domain_id: u16, enclave: Option<&str>) -> Result<Context, String> {
     let range = discovery_range_from_env().map_err(|e| e.to_string())?;
-    let participant = participant_builder(domain_id, range)
+    let builder = participant_builder(domain_id, range);
+    let participant = crate::security::secure(builder, enclave)
+        .map_err(|e| e.to_string())?
         .build()
         .map_err(|e| format!("create the DDS participant on domain {domain_id}: {e:?}"))?;
     Context::from_domain_participant(participant)
