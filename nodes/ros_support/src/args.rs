@@ -5,6 +5,7 @@
 //! ```text
 //! haltere_sensing [--ros-args] [--params-file FILE]... [-p NAME:=VALUE]...
 //!                 [-r FROM:=TO]... [-r __node:=NAME] [-r __ns:=/NS]
+//!                 [--enclave /NAME]
 //! ```
 //!
 //! Later params files and `-p` override earlier ones; `-p` is applied after
@@ -29,6 +30,8 @@ pub struct NodeArgs {
     pub node_name: Option<String>,
     /// `__ns:=` remap.
     pub namespace: Option<String>,
+    /// `--enclave NAME` / `-e NAME`: the SROS2 enclave (`crate::security`).
+    pub enclave: Option<String>,
     /// `-h` / `--help` was given.
     pub help: bool,
 }
@@ -54,6 +57,7 @@ impl NodeArgs {
                 "--ros-args" | "--" => {}
                 "-h" | "--help" => out.help = true,
                 "--params-file" => out.params_files.push(PathBuf::from(value(&a)?)),
+                "-e" | "--enclave" => out.enclave = Some(value(&a)?),
                 "--log-level" => {
                     value(&a)?;
                 }
@@ -103,8 +107,10 @@ impl NodeArgs {
     pub fn usage(program: &str, about: &str) -> String {
         format!(
             "{about}\n\nUsage: {program} [--ros-args] [--params-file FILE]... [-p NAME:=VALUE]... \
-             [-r FROM:=TO]... [-r __node:=NAME] [-r __ns:=/NS]\n\n\
-             ROS_DOMAIN_ID selects the DDS domain (default 0). SIGINT/SIGTERM stop the node.\n"
+             [-r FROM:=TO]... [-r __node:=NAME] [-r __ns:=/NS] [--enclave /NAME]\n\n\
+             ROS_DOMAIN_ID selects the DDS domain (default 0). SIGINT/SIGTERM stop the node.\n\
+             ROS_SECURITY_ENABLE=true, ROS_SECURITY_STRATEGY, ROS_SECURITY_KEYSTORE and \
+             ROS_SECURITY_ENCLAVE_OVERRIDE secure it with an SROS2 enclave, as in rcl.\n"
         )
     }
 }
@@ -130,6 +136,16 @@ mod tests {
         assert_eq!(a.namespace.as_deref(), Some("/robot"));
         assert_eq!(a.resolve_topic("/fly/imu/truth"), "/imu");
         assert_eq!(a.resolve_topic("/haltere/imu"), "/haltere/imu");
+        assert_eq!(a.enclave, None);
+        assert_eq!(
+            parse("--ros-args --enclave /haltere/fly_plant")
+                .unwrap()
+                .enclave
+                .as_deref(),
+            Some("/haltere/fly_plant")
+        );
+        assert_eq!(parse("-e /a").unwrap().enclave.as_deref(), Some("/a"));
+        assert!(parse("--enclave").is_err());
         assert!(parse("-p novalue").is_err());
         assert!(parse("--bogus").is_err());
         assert!(parse("--params-file").is_err());

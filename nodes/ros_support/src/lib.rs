@@ -21,6 +21,8 @@
 //! * [`log`]: log lines to stderr and `/rosout`, with a rate limit for
 //!   repeated rejections.
 //! * [`validate`]: checks that reject non-finite or malformed messages.
+//! * [`security`]: SROS2 enclaves from `ROS_SECURITY_*` and `--enclave`, as
+//!   rcl reads them (ros2-client reads none of them).
 //! * [`node`]: [`RosNode`], which ties these together.
 
 pub mod args;
@@ -30,6 +32,7 @@ pub mod log;
 pub mod node;
 pub mod params;
 pub mod qos;
+pub mod security;
 pub mod shutdown;
 /// Input checks, DDS-free in `haltere_msgs` (re-exported for the nodes).
 pub use haltere_msgs::validate;

@@ -94,7 +94,8 @@ impl<P: NodeParams> RosNode<P> {
 
         let domain_id = crate::domain::domain_id_from_env()?;
         crate::domain::discovery_range_from_env()?;
-        let context = crate::domain::dds_context(domain_id).map_err(StartError::Ros)?;
+        let context = crate::domain::dds_context_in_enclave(domain_id, args.enclave.as_deref())
+            .map_err(StartError::Ros)?;
 
         let handle = ParamHandle::new(loaded.params.clone());
         let declared = to_parameters(&loaded.params).map_err(crate::params::ParamsError::Struct)?;

@@ -587,7 +587,11 @@ async fn run_graph(
     duration_s: f64,
     period_ns: i64,
 ) -> CliResult<Collected> {
-    let ctx = haltere_ros::dds_context(domain).map_err(|e| anyhow!(e))?;
+    // Under ROS_SECURITY_ENABLE=true each process has its own SROS2 enclave,
+    // /haltere/<node name> (launch_configs/security/haltere_policy.xml).
+    let ctx =
+        haltere_ros::domain::dds_context_in_enclave(domain, Some("/haltere/haltere_fly_graph"))
+            .map_err(|e| anyhow!(e))?;
     let mut node = ctx
         .new_node(
             NodeName::new("/", "haltere_fly_graph").map_err(|e| anyhow!("node name: {e}"))?,
@@ -662,6 +666,7 @@ async fn run_graph(
             .arg("--params-file")
             .arg(&files.params)
             .args(["-r", &format!("__node:={name}")])
+            .args(["--enclave", &format!("/haltere/{name}")])
             .env("ROS_DOMAIN_ID", domain.to_string());
         if let Err(e) = nodes.spawn(name, cmd) {
             nodes.stop(Duration::from_secs_f64(opts.grace_s));

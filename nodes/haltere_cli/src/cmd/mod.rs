@@ -9,6 +9,7 @@ mod launch;
 mod play;
 mod record;
 mod reindex;
+mod security;
 mod supervise;
 mod trajectory;
 // Chapter 5 (closed-loop flight)
@@ -30,6 +31,8 @@ pub enum Command {
     CompareModels(compare_models::CompareArgs),
     /// Decoupling error over a pitch × yaw grid, Figs. 3-10 and 3-11
     ErrorMap(error_map::ErrorMapArgs),
+    /// SROS2 keystore, enclaves and permissions (the files `ros2 security` makes)
+    Security(security::SecurityArgs),
     /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
     Launch(launch::LaunchArgs),
     /// Record topics into a rosbag2 directory (metadata.yaml + MCAP) until SIGINT
@@ -70,6 +73,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Record(a) => record::run(a),
         Command::Play(a) => play::run(a),
         Command::Reindex(a) => reindex::run(a),
+        Command::Security(a) => security::run(a),
         Command::Decode(a) => decode::run_cmd(a),
         Command::Datasheet(a) => datasheet::run_cmd(a),
         Command::Calibrate(a) => calibrate::run(a),
