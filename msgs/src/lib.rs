@@ -39,6 +39,7 @@ pub mod haltere_msgs;
 pub mod nav_msgs;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
+pub mod stamp_guard;
 pub mod std_msgs;
 pub mod std_srvs;
 pub mod tf2_msgs;

@@ -15,6 +15,7 @@
 //! fly wants; the controller reads the Twist only when no NavCommand comes.
 
 use haltere_frames::FieldError;
+use haltere_msgs::stamp_guard::StampGuard;
 use haltere_msgs::{Header, NavCommand, Odometry, Twist, Vector3};
 use nalgebra::Vector3 as V3;
 use serde::{Deserialize, Serialize};
@@ -74,6 +75,9 @@ pub struct BehaviourStage {
     params: BehaviourStageParams,
     scenario: Scenario,
     brain: Brain,
+    /// The time rules of the odometry stamps (`haltere_msgs::stamp_guard`,
+    /// default policy).
+    guard: StampGuard,
 }
 
 /// What the fly's odometry says, in the dissertation's frames.
@@ -120,6 +124,7 @@ impl BehaviourStage {
             brain: Brain::new(params.behaviour).map_err(|e| e.within("behaviour"))?,
             params,
             scenario,
+            guard: StampGuard::default(),
         })
     }
 
@@ -130,12 +135,16 @@ impl BehaviourStage {
     /// On the ground again, not activated (a `/clock` jump backwards).
     pub fn reset(&mut self) {
         self.brain = Brain::new(self.params.behaviour).expect("parameters were validated");
+        self.guard.reset();
     }
 
     /// One decision from one odometry sample.
     pub fn step(&mut self, odom: &Odometry) -> Result<(Twist, NavCommand), OdometryRejected> {
         let pose = Pose::from_odometry(odom)
             .ok_or_else(|| OdometryRejected("a field is not finite".into()))?;
+        self.guard
+            .check(odom.header.stamp.as_nanos())
+            .map_err(|e| OdometryRejected(format!("header.stamp: {e}")))?;
         let nav = self
             .brain
             .step(&self.scenario, &pose.position_ned, &pose.velocity_ned);
@@ -224,5 +233,30 @@ mod tests {
         let mut fresh = BehaviourStage::new(BehaviourStageParams::default(), sc.clone()).unwrap();
         let good = odom_at(sc.start_ned(), 0.3);
         assert_eq!(s.step(&good).unwrap(), fresh.step(&good).unwrap());
+    }
+
+    #[test]
+    fn odometry_stamped_back_or_far_ahead_is_rejected_and_changes_nothing() {
+        let sc = Scenario::empty_default();
+        let mut a = BehaviourStage::new(BehaviourStageParams::default(), sc).unwrap();
+        let mut b = a.clone();
+        let mut m = odom_at(V3::new(0.1, 0.2, -0.3), 0.4);
+        let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
+        for k in 1..50 {
+            m.header.stamp = Time::from_nanos(k * 1_000_000).unwrap();
+            out_a.push(format!("{:?}", a.step(&m).unwrap()));
+            out_b.push(format!("{:?}", b.step(&m).unwrap()));
+            let mut bad = m.clone();
+            for t in [
+                k * 1_000_000,
+                (k - 1) * 1_000_000,
+                k * 1_000_000 + 3_600_000_000_000,
+            ] {
+                bad.header.stamp = Time::from_nanos(t).unwrap();
+                let e = b.step(&bad).unwrap_err();
+                assert!(e.to_string().contains("header.stamp"), "{e}");
+            }
+        }
+        assert_eq!(out_a, out_b);
     }
 }

@@ -30,6 +30,7 @@
 use fly_plant::{AttitudeLoopDesign, PerAxis, Species, Wrench, STANDARD_GRAVITY};
 use haltere_frames::haltere::HalterePairFrames;
 use haltere_frames::{BodyFrd, FieldError};
+use haltere_msgs::stamp_guard::{StampGuard, StampRejected};
 use haltere_msgs::{
     ControlDebug, Header, Imu, NavCommand, Odometry, Time, Twist, Vector3, WrenchStamped,
 };
@@ -108,11 +109,12 @@ impl ControlStageParams {
 pub enum InputRejected {
     #[error("{0} is not finite")]
     NonFinite(&'static str),
-    #[error("{what} stamp {t_ns} ns is older than the last one ({last_ns} ns)")]
-    Backwards {
+    /// The stamp broke the time rules of `haltere_msgs::stamp_guard` (a
+    /// repeat, a step back, an unconfirmed jump past 1 s).
+    #[error("{what} header.stamp: {source}")]
+    Stamp {
         what: &'static str,
-        t_ns: i64,
-        last_ns: i64,
+        source: StampRejected,
     },
     #[error("odometry orientation is not a rotation")]
     BadOrientation,
@@ -148,6 +150,19 @@ pub struct ControlStage {
     twist: Option<(Twist, i64)>,
     teleop: Option<Teleop>,
     rate: Option<(BodyFrd, i64)>,
+    /// The time rules of each stamped input (default policy: 1 s reset
+    /// gap, 5 samples to confirm a jump).
+    odom_guard: StampGuard,
+    rate_guard: StampGuard,
+    nav_guard: StampGuard,
+}
+
+/// `guard.check(t_ns)` as an [`InputRejected`] of input `what`.
+fn check_stamp(guard: &mut StampGuard, what: &'static str, t_ns: i64) -> Result<(), InputRejected> {
+    guard
+        .check(t_ns)
+        .map(|_| ())
+        .map_err(|source| InputRejected::Stamp { what, source })
 }
 
 fn finite(what: &'static str, v: &Vector3) -> Result<(), InputRejected> {
@@ -180,6 +195,9 @@ impl ControlStage {
             twist: None,
             teleop: None,
             rate: None,
+            odom_guard: StampGuard::default(),
+            rate_guard: StampGuard::default(),
+            nav_guard: StampGuard::default(),
         })
     }
 
@@ -209,13 +227,7 @@ impl ControlStage {
             .to_attitude_frd_ned()
             .ok_or(InputRejected::BadOrientation)?;
         let t_ns = m.header.stamp.as_nanos();
-        if let Some(last) = self.seen.filter(|s| t_ns < s.t_ns) {
-            return Err(InputRejected::Backwards {
-                what: "odometry",
-                t_ns,
-                last_ns: last.t_ns,
-            });
-        }
+        check_stamp(&mut self.odom_guard, "odometry", t_ns)?;
         if self.controller.is_none() {
             // The fly's heading is the controller's first heading command.
             let (_, _, yaw) = attitude.euler_angles();
@@ -231,6 +243,7 @@ impl ControlStage {
         if !(m.sigma_obs.is_finite() && m.target_range.is_finite()) {
             return Err(InputRejected::NonFinite("sigma_obs or target_range"));
         }
+        check_stamp(&mut self.nav_guard, "NavCommand", m.header.stamp.as_nanos())?;
         self.nav = Some(m.clone());
         Ok(())
     }
@@ -246,13 +259,7 @@ impl ControlStage {
     pub fn set_rate(&mut self, m: &Imu) -> Result<(), InputRejected> {
         finite("angular_velocity", &m.angular_velocity)?;
         let t_ns = m.header.stamp.as_nanos();
-        if let Some((_, last)) = self.rate.filter(|(_, last)| t_ns < *last) {
-            return Err(InputRejected::Backwards {
-                what: "rate",
-                t_ns,
-                last_ns: last,
-            });
-        }
+        check_stamp(&mut self.rate_guard, "rate", t_ns)?;
         self.rate = Some((m.angular_velocity.to_body_frd(), t_ns));
         Ok(())
     }

@@ -15,6 +15,7 @@
 
 use haltere_frames::{FieldError, Side};
 use haltere_msgs::haltere_msgs::haltere_frame_id;
+use haltere_msgs::stamp_guard::{StampGuard, StampPolicy, StampRejected, Stamped};
 use haltere_msgs::validate::{check_imu_rates, imu_linear_acceleration, InvalidMessage};
 use haltere_msgs::{HaltereAfferents, HaltereState as StateMsg, Header, Imu, Time, Vector3};
 use serde::{Deserialize, Serialize};
@@ -78,6 +79,8 @@ pub enum ImuRejected {
     Invalid(#[from] InvalidMessage),
     #[error("{0}")]
     Stream(#[from] Rejected),
+    #[error("header.stamp: {0}")]
+    Stamp(#[from] StampRejected),
 }
 
 /// What one accepted Imu produced.
@@ -98,6 +101,9 @@ pub struct SensingStage {
     stream: RateStream,
     fields: CampaniformPair,
     batcher: CycleBatcher,
+    /// The time rules of the input stamps (`haltere_msgs::stamp_guard`),
+    /// with `stream.reset_gap` as the reset gap.
+    guard: StampGuard,
     /// Afferent pairs emitted since the start (lockstep progress).
     published: u64,
 }
@@ -111,6 +117,7 @@ impl SensingStage {
             fields: CampaniformPair::new(&params.campaniform)
                 .map_err(|e| e.within("campaniform"))?,
             batcher: CycleBatcher::new(&params.haltere).with_deflection(params.include_deflection),
+            guard: StampGuard::new(StampPolicy::with_reset_gap_s(params.stream.reset_gap)),
             published: 0,
             params,
         })
@@ -135,13 +142,36 @@ impl SensingStage {
         *self = Self::new(self.params.clone()).expect("parameters were validated");
     }
 
+    /// The halteres, fields and batcher at rest; the stamp guard and the
+    /// published count kept (a confirmed jump back of the input stamps).
+    fn restart_at_rest(&mut self) {
+        self.stream = RateStream::new(self.params.haltere, self.params.stream)
+            .expect("parameters were validated");
+        self.fields =
+            CampaniformPair::new(&self.params.campaniform).expect("parameters were validated");
+        self.batcher.clear();
+    }
+
     /// Feeds one Imu. A rejected sample leaves the stage as it was.
+    ///
+    /// Stamps follow `haltere_msgs::stamp_guard`: a repeat or a step back is
+    /// rejected, and a jump of more than `stream.reset_gap` either way only
+    /// restarts the halteres at rest once 5 consecutive samples confirm it
+    /// (until then each is rejected), so stray samples stamped hours ahead
+    /// do not take over the haltere clock.
     pub fn push(&mut self, imu: &Imu) -> Result<SensingOutput, ImuRejected> {
         check_imu_rates(imu)?;
         let sample = RateSample {
             t_ns: imu.header.stamp.as_nanos(),
             w: imu.angular_velocity.to_body_frd(),
         };
+        if let Stamped::Jumped { from_ns, to_ns } = self.guard.check(sample.t_ns)? {
+            if to_ns < from_ns {
+                // The stream refuses a step back: start it again here (a
+                // forward jump restarts it by itself, past its reset gap).
+                self.restart_at_rest();
+            }
+        }
         let decimation = u64::from(self.params.state_decimation);
         let publish_state = self.params.publish_state;
         let mut batches: Vec<CycleBatch> = Vec::new();
@@ -343,5 +373,69 @@ mod tests {
             out_b.extend(b.push(m).unwrap().afferents);
         }
         assert_eq!(out_a, out_b);
+    }
+
+    #[test]
+    fn stamps_hours_ahead_or_back_are_rejected_and_change_nothing() {
+        const HOUR: i64 = 3_600_000_000_000;
+        let mut a = SensingStage::new(SensingParams::default()).unwrap();
+        let mut b = a.clone();
+        let (mut out_a, mut out_b) = (Vec::new(), Vec::new());
+        for k in 0..60 {
+            let m = imu(k * 1_000_000, [1.0, 0.5, -1.0]);
+            out_a.extend(a.push(&m).unwrap().afferents);
+            out_b.extend(b.push(&m).unwrap().afferents);
+            if k % 10 == 5 {
+                // Four strays in a row (one short of confirming), every kind.
+                for stray in [
+                    k * 1_000_000 + HOUR,
+                    k * 1_000_000 + HOUR + 1,
+                    k * 1_000_000,
+                    0,
+                ] {
+                    let e = b.push(&imu(stray, [9.0, 9.0, 9.0])).unwrap_err();
+                    assert!(e.to_string().starts_with("header.stamp"), "{e}");
+                }
+            }
+        }
+        assert_eq!(out_a, out_b);
+        assert!(!out_a.is_empty());
+    }
+
+    #[test]
+    fn a_confirmed_jump_back_restarts_the_halteres_at_rest() {
+        let mut s = SensingStage::new(SensingParams::default()).unwrap();
+        let base = 100_000_000_000;
+        for k in 0..30 {
+            s.push(&imu(base + k * 1_000_000, [1.0, 0.0, 0.0])).unwrap();
+        }
+        let published = s.published();
+        let mut fresh = SensingStage::new(SensingParams::default()).unwrap();
+        let (mut got, mut want) = (Vec::new(), Vec::new());
+        for k in 0..40 {
+            let m = imu(k * 1_000_000, [0.0, 1.0, 0.0]);
+            let r = s.push(&m);
+            if k < 4 {
+                assert!(
+                    r.is_err(),
+                    "sample {k} of the jump taken before it was confirmed"
+                );
+            } else {
+                got.extend(r.unwrap().afferents);
+                if k == 4 {
+                    fresh.push(&m).unwrap();
+                    continue;
+                }
+                want.extend(fresh.push(&m).unwrap().afferents);
+            }
+        }
+        // After the jump: the afferents of a stage started at rest at the 5th sample.
+        let strip = |v: Vec<[HaltereAfferents; 2]>| -> Vec<_> {
+            v.into_iter()
+                .map(|[r, l]| (r.spike_counts, l.spike_counts))
+                .collect()
+        };
+        assert_eq!(strip(got), strip(want));
+        assert!(s.published() > published);
     }
 }
