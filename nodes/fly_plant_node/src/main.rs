@@ -41,7 +41,11 @@
 //!   the node keeps publishing its final state until a reset or SIGINT.
 //!
 //! A non-finite wrench (or one with a bad stamp) is rejected with a
-//! rate-limited log line and the last good one is kept. An invalid
+//! rate-limited log line and the last good one is kept. In free-run a
+//! wrench's stamp must not be later than the plant's time and follows
+//! `haltere_msgs::stamp_guard` (no repeat or step back; a jump of more than
+//! 1 s only after 5 consecutive wrenches confirm it); rejected wrenches do
+//! not hold off the failsafe. An invalid
 //! parameter, scenario or species file stops the node at start-up with exit
 //! code 2, naming the parameter.
 
@@ -52,6 +56,7 @@ use behaviour::{GeneratorParams, Scenario};
 use fly_plant::stage::{Outcome, PlantStage, PlantStageParams, PlantStatus};
 use fly_plant::{AttitudeLoopDesign, Integrator, Species};
 use futures::StreamExt;
+use haltere_msgs::stamp_guard::StampGuard;
 use haltere_msgs::std_srvs::{
     SetBool, SetBoolRequest, SetBoolResponse, Trigger, TriggerRequest, TriggerResponse,
 };
@@ -391,6 +396,28 @@ fn check_wrench(w: &WrenchStamped) -> Result<(), String> {
     Ok(())
 }
 
+/// The free-run time rules of a wrench stamp: not later than the plant's
+/// own time `now_ns` (a wrench answers an odometry the plant published; one
+/// from the future is from an old run, e.g. of a controller that has not
+/// seen this plant's restart yet), then `haltere_msgs::stamp_guard` (no
+/// repeat, no step back, a jump past 1 s only once 5 wrenches confirm it).
+fn check_wrench_stamp(
+    guard: &mut StampGuard,
+    w: &WrenchStamped,
+    now_ns: i64,
+) -> Result<(), String> {
+    let t = w.header.stamp.as_nanos();
+    if t > now_ns {
+        return Err(format!(
+            "header.stamp {t} ns is later than the plant's time ({now_ns} ns)"
+        ));
+    }
+    guard
+        .check(t)
+        .map(|_| ())
+        .map_err(|e| format!("header.stamp: {e}"))
+}
+
 fn outcome_line(o: &Outcome, stage: &PlantStage) -> String {
     let detail = o.detail();
     format!(
@@ -671,6 +698,7 @@ async fn free_run(
     let mut ticks = 0u64;
     let mut paused = false;
     let mut last_wrench: Option<(WrenchStamped, Instant)> = None;
+    let mut wrench_guard = StampGuard::default();
     let mut since = Instant::now();
     let mut received = 0u64;
     let mut viewer = tokio::time::interval(viewer_period(params.viewer_rate_hz));
@@ -761,7 +789,9 @@ async fn free_run(
                     return Err(StartError::Ros(format!("{wrench_topic}: the subscription ended")));
                 };
                 match item {
-                    Ok((w, _)) => match check_wrench(&w) {
+                    Ok((w, _)) => match check_wrench(&w).and_then(|()| {
+                        check_wrench_stamp(&mut wrench_guard, &w, stage.time_ns())
+                    }) {
                         Ok(()) => {
                             received += 1;
                             last_wrench = Some((w, Instant::now()));
@@ -787,6 +817,7 @@ async fn free_run(
                     ticks = 0;
                     anchor = (Instant::now(), 0);
                     last_wrench = None;
+                    wrench_guard.reset();
                     since = Instant::now();
                     last_status = stage.status();
                     out.markers(stage, &ros.log).await;
