@@ -339,7 +339,16 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let in_qos = qos::loop_subscription(lockstep);
     let out_qos = qos::loop_publisher(lockstep);
     let (odom_sub, odom) = ros.subscription::<Odometry>("/fly/odom", &in_qos)?;
-    let (twist_sub, twist) = ros.subscription::<Twist>("/fly/cmd_vel", &in_qos)?;
+    // In lockstep behind the behaviour node the NavCommand of each step is
+    // always fresh and wins over a Twist, so /fly/cmd_vel is not read there
+    // (one delivery a step less).
+    let reads_twist = !(lockstep && params.lockstep_wait_for_command);
+    let (twist_sub, twist) = if reads_twist {
+        let (s, t) = ros.subscription::<Twist>("/fly/cmd_vel", &in_qos)?;
+        (Some(s), t)
+    } else {
+        (None, ros.topic_name("/fly/cmd_vel"))
+    };
     let (nav_sub, nav) = ros.subscription::<NavCommand>("/fly/nav_command", &in_qos)?;
     let rate_default = match params.rate_feedback {
         RateFeedback::Haltere | RateFeedback::None => "/haltere/imu",
@@ -396,7 +405,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let shutdown = shutdown_signal().map_err(|e| StartError::Ros(format!("signals: {e}")))?;
     tokio::pin!(shutdown);
     let mut odoms = messages(Some(&odom_sub));
-    let mut twists = messages(Some(&twist_sub));
+    let mut twists = messages(twist_sub.as_ref());
     let mut navs = messages(Some(&nav_sub));
     let mut rates = messages(rate_sub.as_ref().map(|(s, _)| s));
     let mut sensing = messages(sensing_sub.as_ref().map(|(s, _)| s));

@@ -9,7 +9,7 @@
 //! | direction | topic | type | QoS (free-run; `mode: lockstep`: the lockstep profile on the loop topics) |
 //! |---|---|---|---|
 //! | in | `/fly/wrench` | `geometry_msgs/msg/WrenchStamped` (body FLU, N, N·m) | best-effort, keep-last 100 (loop) |
-//! | out | `/clock` | `rosgraph_msgs/msg/Clock`, every exchange step | reliable, keep-last 1 |
+//! | out | `/clock` | `rosgraph_msgs/msg/Clock`, every exchange step in free-run, `lockstep.clock_rate_hz` (100 Hz) in lockstep | reliable, keep-last 1 |
 //! | out | `/fly/imu/truth` | `sensor_msgs/msg/Imu`: true body rates, attitude, specific force; every exchange step | reliable, keep-last 100 (loop) |
 //! | out | `/fly/odom` | `nav_msgs/msg/Odometry`: pose in `odom` (ENU), twist in `base_link` (FLU); every exchange step | reliable, keep-last 100 (loop) |
 //! | out | `/fly/state` | `diagnostic_msgs/msg/DiagnosticStatus` (`PlantStatus`) | reliable, keep-last 100 (loop) |
@@ -101,6 +101,12 @@ pub struct LockstepParams {
     /// Time to stay up after the final state, s, so that reliable readers
     /// receive (and acknowledge) it.
     pub end_linger_s: f64,
+    /// `/clock` rate in lockstep, Hz of sim time (rounded to a whole number
+    /// of exchange steps, at least one). The lockstep nodes go by the
+    /// messages' stamps and use `/clock` only to see a restart (which
+    /// publishes 0 at once), so 100 Hz is enough; every exchange step would
+    /// cost four deliveries a step (one a node).
+    pub clock_rate_hz: f64,
 }
 
 impl Default for LockstepParams {
@@ -109,6 +115,7 @@ impl Default for LockstepParams {
             start_timeout_s: 60.0,
             step_timeout_s: 5.0,
             end_linger_s: 1.0,
+            clock_rate_hz: 100.0,
         }
     }
 }
@@ -184,6 +191,12 @@ impl Default for PlantNodeParams {
 }
 
 /// A finite, strictly positive value or the field's error.
+/// The whole number of exchange steps of `period_ns` nearest to one period
+/// of `rate_hz`, at least 1.
+fn steps_per_period(rate_hz: f64, period_ns: i64) -> u64 {
+    ((1e9 / rate_hz / period_ns as f64).round() as u64).max(1)
+}
+
 fn positive(field: &str, v: f64) -> Result<(), FieldError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -260,6 +273,7 @@ impl NodeParams for PlantNodeParams {
         positive("wrench_timeout_s", self.wrench_timeout_s)?;
         positive("lockstep.start_timeout_s", self.lockstep.start_timeout_s)?;
         positive("lockstep.step_timeout_s", self.lockstep.step_timeout_s)?;
+        positive("lockstep.clock_rate_hz", self.lockstep.clock_rate_hz)?;
         let l = self.lockstep.end_linger_s;
         if !(l.is_finite() && l >= 0.0) {
             return Err(FieldError::new(
@@ -331,10 +345,15 @@ struct Outputs {
     log: RateLimited,
     /// `DiagnosticStatus.name` of `/fly/state`.
     name: String,
+    /// `/clock` on every this many exchange steps (1 in free-run).
+    clock_every: u64,
 }
 
 impl Outputs {
     async fn clock(&mut self, stage: &PlantStage, log: &Logger) {
+        if !stage.step_index().is_multiple_of(self.clock_every) {
+            return;
+        }
         let m = Clock {
             clock: Time::from_nanos(stage.time_ns()).unwrap_or_default(),
         };
@@ -468,6 +487,13 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             .fully_qualified_name()
             .trim_start_matches('/')
             .to_owned(),
+        clock_every: match lockstep {
+            true => steps_per_period(
+                params.lockstep.clock_rate_hz,
+                stage.params().exchange_period_ns(),
+            ),
+            false => 1,
+        },
     };
     let (reset, reset_name) = ros.private_server::<Trigger>("reset")?;
     let (pause, pause_name) = ros.private_server::<SetBool>("pause")?;
@@ -544,7 +570,7 @@ async fn lockstep_run(
     let mut stale_log = RateLimited::new(Duration::from_secs(2));
     let period_ns = stage.params().exchange_period_ns();
     // /tf at viewer_rate_hz of sim time.
-    let tf_every = ((1e9 / p.viewer_rate_hz / period_ns as f64).round() as u64).max(1);
+    let tf_every = steps_per_period(p.viewer_rate_hz, period_ns);
     let mut last_good: Option<WrenchStamped> = None;
     let started = Instant::now();
     loop {
