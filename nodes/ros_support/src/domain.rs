@@ -115,7 +115,10 @@ pub fn dds_context(domain_id: u16) -> Result<Context, String> {
 /// `--enclave`): secured as `ROS_SECURITY_*` say ([`crate::security`]).
 pub fn dds_context_in_enclave(domain_id: u16, enclave: Option<&str>) -> Result<Context, String> {
     let range = discovery_range_from_env().map_err(|e| e.to_string())?;
-    let builder = participant_builder(domain_id, range);
+    let peers = crate::peers::static_peers_from_env()
+        .and_then(|p| crate::peers::spdp_destinations(&p, domain_id))
+        .map_err(|e| e.to_string())?;
+    let builder = participant_builder(domain_id, range).static_discovery_peers(peers);
     let participant = crate::security::secure(builder, enclave)
         .map_err(|e| e.to_string())?
         .build()

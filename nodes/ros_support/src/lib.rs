@@ -7,6 +7,8 @@
 //!
 //! * [`domain`]: `ROS_DOMAIN_ID`, read and validated (ros2-client's
 //!   `Context::new()` ignores it).
+//! * [`peers`]: `ROS_STATIC_PEERS`, as rcl reads it, as RustDDS SPDP
+//!   unicast destinations.
 //! * [`qos`]: the QoS presets and why they were chosen (rclpy's default
 //!   publishers *and* subscribers must connect).
 //! * [`clock`]: a `/clock` subscriber of the right type
@@ -31,6 +33,7 @@ pub mod domain;
 pub mod log;
 pub mod node;
 pub mod params;
+pub mod peers;
 pub mod qos;
 pub mod security;
 pub mod shutdown;
