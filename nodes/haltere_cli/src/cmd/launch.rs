@@ -4,6 +4,15 @@
 //! when one node exits) stops them all with SIGINT, then SIGKILL after
 //! `--grace-s`.
 //!
+//! A node with `respawn: true` is started again when it exits (SIGKILL,
+//! a crash, or a clean exit, as ROS 2 launch does), after `respawn_delay`
+//! (0.5 s) doubled after each consecutive *fast* failure (a run shorter
+//! than `respawn_min_uptime`, 10 s) up to `respawn_max_delay` (10 s); after
+//! `respawn_max_fast_failures` (5) fast failures in a row launch gives up
+//! and stops the graph with exit 1. Each exit and restart is logged
+//! (`[launch] NAME exited …; respawning in …`, `[launch] respawned NAME …,
+//! pid P`). Invalid values stop `launch` at load time, naming the field.
+//!
 //! `--seed` and `--scenario` choose the arena of every node marked
 //! `scenario: true` in the file (the plant and the behaviour node of
 //! `fly.yaml`), through their `seed` and `scenario_file` parameters, so
@@ -12,7 +21,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clap::Args;
 use serde::Deserialize;
@@ -66,6 +75,88 @@ struct NodeSpec {
     /// `--seed` and `--scenario` apply to it.
     #[serde(default)]
     scenario: bool,
+    /// Start the node again whenever it exits (as ROS 2 launch's
+    /// `respawn=True`), instead of stopping the graph.
+    #[serde(default)]
+    respawn: bool,
+    /// s before the first restart; doubled after each consecutive fast
+    /// failure, up to `respawn_max_delay` (ROS 2 launch: a fixed delay, 0).
+    #[serde(default = "default_respawn_delay")]
+    respawn_delay: f64,
+    /// The longest delay of the back-off, s.
+    #[serde(default = "default_respawn_max_delay")]
+    respawn_max_delay: f64,
+    /// A run shorter than this (s) is a fast failure; a longer run resets
+    /// the back-off.
+    #[serde(default = "default_respawn_min_uptime")]
+    respawn_min_uptime: f64,
+    /// After this many consecutive fast failures launch gives up on the
+    /// node and stops the graph (exit 1).
+    #[serde(default = "default_respawn_max_fast_failures")]
+    respawn_max_fast_failures: u32,
+}
+
+fn default_respawn_delay() -> f64 {
+    0.5
+}
+fn default_respawn_max_delay() -> f64 {
+    10.0
+}
+fn default_respawn_min_uptime() -> f64 {
+    10.0
+}
+fn default_respawn_max_fast_failures() -> u32 {
+    5
+}
+
+impl NodeSpec {
+    /// The respawn fields, each checked, naming the field.
+    fn validate(&self) -> Result<(), String> {
+        let non_negative = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{field}: must be finite and ≥ 0 s, got {v}"))
+            }
+        };
+        non_negative("respawn_delay", self.respawn_delay)?;
+        non_negative("respawn_max_delay", self.respawn_max_delay)?;
+        if self.respawn_max_delay < self.respawn_delay {
+            return Err(format!(
+                "respawn_max_delay: must be ≥ respawn_delay ({} s), got {}",
+                self.respawn_delay, self.respawn_max_delay
+            ));
+        }
+        if !(self.respawn_min_uptime.is_finite() && self.respawn_min_uptime > 0.0) {
+            return Err(format!(
+                "respawn_min_uptime: must be finite and > 0 s, got {}",
+                self.respawn_min_uptime
+            ));
+        }
+        if self.respawn_max_fast_failures == 0 {
+            return Err("respawn_max_fast_failures: must be ≥ 1".into());
+        }
+        Ok(())
+    }
+
+    /// The delay before the restart that follows `fast` consecutive fast
+    /// failures (0 after a long run): `respawn_delay · 2^(fast − 1)`, at most
+    /// `respawn_max_delay`.
+    fn backoff(&self, fast: u32) -> Duration {
+        let d = self.respawn_delay * 2f64.powi(fast.saturating_sub(1).min(60) as i32);
+        Duration::from_secs_f64(d.min(self.respawn_max_delay))
+    }
+}
+
+/// The supervision state of a respawning node.
+struct Respawn {
+    started: Instant,
+    /// Consecutive fast failures.
+    fast: u32,
+    /// Restarts so far.
+    restarts: u32,
+    /// When the pending restart is due.
+    due: Option<Instant>,
 }
 
 /// `-p` arguments that give a node the arena of `--seed` or `--scenario`.
@@ -110,6 +201,15 @@ pub fn run(a: LaunchArgs) -> CliResult {
     if spec.nodes.is_empty() {
         return Err(CliError::Usage(format!("{}: no nodes", a.file.display())));
     }
+    for (i, n) in spec.nodes.iter().enumerate() {
+        n.validate().map_err(|e| {
+            CliError::Usage(format!(
+                "{}: nodes[{i}] ({}): {e}",
+                a.file.display(),
+                n.name
+            ))
+        })?;
+    }
     if let Some(d) = a.domain_id {
         if d > 232 {
             return Err(CliError::Usage(format!("--domain-id {d}: must be 0..=232")));
@@ -136,9 +236,7 @@ pub fn run(a: LaunchArgs) -> CliResult {
         }
     }
     supervise::install_stop_handler();
-    let mut nodes = NodeSet::new(supervise::prefixing_sink());
-    let mut failed = false;
-    for n in &spec.nodes {
+    let command = |n: &NodeSpec| {
         let mut cmd = Command::new(supervise::executable(&n.executable));
         cmd.arg("--ros-args");
         if let Some(p) = &params {
@@ -155,8 +253,27 @@ pub fn run(a: LaunchArgs) -> CliResult {
         if let Some(d) = a.domain_id {
             cmd.env("ROS_DOMAIN_ID", d.to_string());
         }
-        match nodes.spawn(&n.name, cmd) {
-            Ok(pid) => eprintln!("[launch] started {} ({}), pid {pid}", n.name, n.executable),
+        cmd
+    };
+    let mut nodes = NodeSet::new(supervise::prefixing_sink());
+    let mut supervised: BTreeMap<String, Respawn> = BTreeMap::new();
+    let mut failed = false;
+    for n in &spec.nodes {
+        match nodes.spawn(&n.name, command(n)) {
+            Ok(pid) => {
+                eprintln!("[launch] started {} ({}), pid {pid}", n.name, n.executable);
+                if n.respawn {
+                    supervised.insert(
+                        n.name.clone(),
+                        Respawn {
+                            started: Instant::now(),
+                            fast: 0,
+                            restarts: 0,
+                            due: None,
+                        },
+                    );
+                }
+            }
             Err(e) => {
                 eprintln!("[launch] cannot start {} ({}): {e}", n.name, n.executable);
                 failed = true;
@@ -165,14 +282,69 @@ pub fn run(a: LaunchArgs) -> CliResult {
         }
     }
 
-    // Run until a signal or until a node exits on its own.
-    while !failed && !supervise::stop_requested() {
-        if let Some((name, status)) = nodes.poll_exits().into_iter().next() {
-            eprintln!("[launch] {name} exited ({status}); stopping the others");
-            failed = true;
-            break;
+    // Run until a signal or until a node that does not respawn exits (or
+    // one that does gives up).
+    'run: while !failed && !supervise::stop_requested() {
+        for (name, status) in nodes.poll_exits() {
+            let (Some(n), Some(r)) = (
+                spec.nodes.iter().find(|n| n.name == name),
+                supervised.get_mut(&name),
+            ) else {
+                eprintln!("[launch] {name} exited ({status}); stopping the others");
+                failed = true;
+                break 'run;
+            };
+            let up = r.started.elapsed();
+            r.fast = if up.as_secs_f64() < n.respawn_min_uptime {
+                r.fast + 1
+            } else {
+                0
+            };
+            if r.fast >= n.respawn_max_fast_failures {
+                eprintln!(
+                    "[launch] {name} exited ({status}) after {:.2} s: {} fast failures in a row \
+                     (respawn_max_fast_failures), giving up; stopping the others",
+                    up.as_secs_f64(),
+                    r.fast
+                );
+                failed = true;
+                break 'run;
+            }
+            let delay = n.backoff(r.fast);
+            eprintln!(
+                "[launch] {name} exited ({status}) after {:.2} s; respawning in {:.2} s \
+                 ({} fast failures in a row of {})",
+                up.as_secs_f64(),
+                delay.as_secs_f64(),
+                r.fast,
+                n.respawn_max_fast_failures
+            );
+            r.due = Some(Instant::now() + delay);
         }
-        std::thread::sleep(Duration::from_millis(50));
+        for n in &spec.nodes {
+            let Some(r) = supervised.get_mut(&n.name) else {
+                continue;
+            };
+            if r.due.is_some_and(|t| Instant::now() >= t) {
+                r.due = None;
+                r.restarts += 1;
+                match nodes.respawn(&n.name, command(n)) {
+                    Ok(pid) => {
+                        r.started = Instant::now();
+                        eprintln!(
+                            "[launch] respawned {} ({}), pid {pid} (restart {})",
+                            n.name, n.executable, r.restarts
+                        );
+                    }
+                    Err(e) => {
+                        eprintln!("[launch] cannot respawn {} ({}): {e}", n.name, n.executable);
+                        failed = true;
+                        break 'run;
+                    }
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
     for (name, end) in nodes.stop(Duration::from_secs_f64(a.grace_s)) {
         match end {
@@ -194,5 +366,44 @@ pub fn run(a: LaunchArgs) -> CliResult {
         )))
     } else {
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(extra: &str) -> Result<NodeSpec, String> {
+        let n: NodeSpec = serde_norway::from_str(&format!("name: a\nexecutable: b\n{extra}"))
+            .map_err(|e| e.to_string())?;
+        n.validate().map(|()| n)
+    }
+
+    #[test]
+    fn respawn_fields_default_and_validate_naming_the_field() {
+        let n = node("").unwrap();
+        assert!(!n.respawn);
+        assert_eq!(n.respawn_delay, 0.5);
+        let n = node("respawn: true\nrespawn_delay: 0.2").unwrap();
+        assert!(n.respawn);
+        for (extra, field) in [
+            ("respawn_delay: -1", "respawn_delay"),
+            ("respawn_delay: .nan", "respawn_delay"),
+            ("respawn_max_delay: 0.1", "respawn_max_delay"),
+            ("respawn_min_uptime: 0", "respawn_min_uptime"),
+            ("respawn_max_fast_failures: 0", "respawn_max_fast_failures"),
+            ("respawn: maybe", "respawn"),
+            ("respawn_dealy: 1", "respawn_dealy"),
+        ] {
+            let e = node(extra).unwrap_err();
+            assert!(e.contains(field), "{extra}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_back_off_doubles_up_to_the_cap() {
+        let n = node("respawn: true\nrespawn_delay: 0.5\nrespawn_max_delay: 3").unwrap();
+        let d: Vec<f64> = (0..6).map(|k| n.backoff(k).as_secs_f64()).collect();
+        assert_eq!(d, [0.5, 0.5, 1.0, 2.0, 3.0, 3.0]);
     }
 }

@@ -169,6 +169,23 @@ impl NodeSet {
         })
     }
 
+    /// Starts `cmd` as node `name` again, in place of its exited process
+    /// (whose output pumps are joined first, so its lines come before the
+    /// new ones); returns the new pid. The node must have exited.
+    pub fn respawn(&mut self, name: &str, cmd: Command) -> std::io::Result<u32> {
+        if let Some(i) = self
+            .procs
+            .iter()
+            .position(|p| p.name == name && p.status.is_some())
+        {
+            let mut old = self.procs.remove(i);
+            for h in old.pumps.drain(..) {
+                let _ = h.join();
+            }
+        }
+        self.spawn(name, cmd)
+    }
+
     /// Polls every node; the newly exited ones with their status.
     pub fn poll_exits(&mut self) -> Vec<(String, ExitStatus)> {
         let mut out = Vec::new();
