@@ -15,6 +15,9 @@
 //! * [`rates_csv`]: the `t,roll,pitch,yaw` body-rate file, validated.
 //! * [`metrics`]: RMS error, correlation and lag against truth.
 //! * [`datasheet`]: the gyro datasheet numbers.
+//! * [`covariance`]: the measured per-axis error of a decoder as the output
+//!   covariance, its full scale and the saturation flag.
+//! * [`stage`]: the decoding stage the `rate_decoding` node wraps.
 //!
 //! Frames: body rates are FRD (x1 roll forward, x2 pitch right, x3 yaw down),
 //! rad/s, the dissertation's axes; the in-plane components (Ω1, Ω3) are in
@@ -26,6 +29,7 @@ pub mod accuracy;
 pub mod calibrated;
 pub mod calibration;
 pub mod campaniform;
+pub mod covariance;
 pub mod datasheet;
 pub mod decoder;
 pub mod metrics;

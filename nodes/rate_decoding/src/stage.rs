@@ -20,13 +20,25 @@
 //!
 //! # Output
 //! `header.stamp` = the middle of the stroke cycle; `angular_velocity` = the
-//! decoded body rates, FRD → FLU once; covariance diagonal,
-//! `angular_velocity_variance` or, when negative, the quantisation variance
-//! of the calibration (one spike's worth of rate, squared, over 12);
-//! orientation marked unknown; `linear_acceleration` = what the afferents
-//! carry (when `pass_linear_acceleration`), else marked not provided.
+//! decoded body rates, FRD → FLU once (`haltere_frames`), then rotated by the
+//! mounting rotation ([`Mounting`]) into the robot's frame; orientation
+//! marked unknown; `linear_acceleration` = what the afferents carry (when
+//! `pass_linear_acceleration`), else marked not provided.
+//!
+//! # Covariance
+//! `angular_velocity_covariance` = R Σ Rᵀ, R the mounting rotation, Σ
+//! diagonal in the body frame: the decoder's measured error variance at the
+//! decoded rate ([`crate::covariance::ErrorModel`], measured once per
+//! process and settings when the stage is built), or
+//! `angular_velocity_variance` on every axis when that is ≥ 0. A cycle whose
+//! raw (unfiltered) reading is beyond the decoder's full-scale range on any
+//! axis is saturated: each diagonal term is raised by the square of that
+//! axis's range, and the cycle is counted (`saturated_cycles` in
+//! `/diagnostics`).
 
 use std::collections::BTreeMap;
+
+use std::sync::{Arc, Mutex, OnceLock};
 
 use haltere_frames::{BodyFrd, FieldError};
 use haltere_msgs::validate::check_stamp;
@@ -37,8 +49,10 @@ use haltere_sensing::campaniform::CampaniformParams;
 use haltere_sensing::integrator::side_index;
 use haltere_sensing::stage::settings_hash;
 use haltere_sensing::{HaltereParams, HaltereState};
+use nalgebra::{Matrix3, Rotation3};
 use serde::{Deserialize, Serialize};
 
+use crate::covariance::{ErrorModel, ErrorModelSpec};
 use crate::{
     build_decoder, AfferentStep, Calibration, CycleEstimate, DecoderKind, RateDecoder, SideSample,
 };
@@ -62,6 +76,10 @@ pub struct DecodingParams {
     pub angular_velocity_variance: f64,
     /// Pass on the input Imu's `linear_acceleration` carried by the afferents.
     pub pass_linear_acceleration: bool,
+    /// Mounting rotation `[roll, pitch, yaw]`, rad: the orientation of the
+    /// haltere gyro's body frame (the fly's FLU) in the robot's frame
+    /// `frame_id`, as a URDF joint's `rpy` (see [`Mounting`]).
+    pub mounting_rpy: [f64; 3],
 }
 
 impl Default for DecodingParams {
@@ -69,11 +87,14 @@ impl Default for DecodingParams {
         Self {
             haltere: HaltereParams::default(),
             campaniform: CampaniformParams::default(),
-            decoder: DecoderKind::Campaniform,
+            // The gyro product's decoder; the science commands choose the
+            // printed (4-6)/(4-7) themselves (`SimConfig`, the CLI).
+            decoder: DecoderKind::Calibrated,
             muscle_filter: false,
             frame_id: "base_link".into(),
             angular_velocity_variance: -1.0,
             pass_linear_acceleration: true,
+            mounting_rpy: [0.0; 3],
         }
     }
 }
@@ -93,29 +114,81 @@ impl DecodingParams {
                 "must be finite",
             ));
         }
+        Mounting::from_rpy(self.mounting_rpy)?;
         Ok(())
     }
 }
 
-/// The quantisation variance of a calibration, (rad/s)²: one spike's worth
-/// of rate, squared, over 12, on every axis (the largest gain of both sides).
-pub fn calibration_variance(cal: &Calibration) -> f64 {
-    match cal {
-        Calibration::Campaniform(c) => {
-            let k = c
-                .sides
-                .iter()
-                .flat_map(|g| {
-                    [
-                        g.lateral_per_spike.abs(),
-                        g.yaw_per_spike_positive.abs(),
-                        g.yaw_per_spike_negative.abs(),
-                    ]
-                })
-                .fold(0.0, f64::max);
-            k * k / 12.0
+/// The mounting rotation: the gyro's output, in the fly's body frame (FLU,
+/// REP-103), into the robot's frame `frame_id`:
+///
+/// ```text
+/// ω_robot = R ω_body,   Σ_robot = R Σ_body Rᵀ,   R = Rz(yaw) · Ry(pitch) · Rx(roll)
+/// ```
+///
+/// `[roll, pitch, yaw]` (rad) is the orientation of the gyro in the robot's
+/// frame, as a URDF joint's `rpy` or tf2's `setRPY` (fixed axes x, y, z;
+/// nalgebra's `from_euler_angles`), and R the rotation from the gyro's frame
+/// to the robot's, `v_robot = q * v_gyro` in the quaternion convention of
+/// `haltere_frames` (Hamilton). E.g. a gyro mounted yawed by +90° (its x
+/// axis along the robot's y): body roll rate (1, 0, 0) reads (0, 1, 0) in
+/// the robot's frame. `[0, 0, 0]` (the default) is the identity and leaves
+/// the output bit for bit as it was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mounting {
+    /// `None`: the identity (no arithmetic at all).
+    rotation: Option<Rotation3<f64>>,
+}
+
+impl Mounting {
+    /// From `[roll, pitch, yaw]`, rad; each must be finite.
+    pub fn from_rpy(rpy: [f64; 3]) -> Result<Self, FieldError> {
+        for (i, x) in rpy.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(FieldError::new(
+                    "mounting_rpy",
+                    format!(
+                        "must be 3 finite angles [roll, pitch, yaw] in rad; element {i} is {x}"
+                    ),
+                ));
+            }
         }
-        _ => 0.0,
+        Ok(Self {
+            rotation: (rpy != [0.0; 3])
+                .then(|| Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2])),
+        })
+    }
+
+    /// The rotation matrix R.
+    pub fn matrix(&self) -> Matrix3<f64> {
+        self.rotation
+            .map_or_else(Matrix3::identity, |r| *r.matrix())
+    }
+
+    /// R ω (FLU in, robot frame out).
+    pub fn rotate(&self, w: Vector3) -> Vector3 {
+        match &self.rotation {
+            None => w,
+            Some(r) => {
+                let v = r * nalgebra::Vector3::new(w.x, w.y, w.z);
+                Vector3 {
+                    x: v.x,
+                    y: v.y,
+                    z: v.z,
+                }
+            }
+        }
+    }
+
+    /// R Σ Rᵀ of a row-major 3 × 3 covariance (`sensor_msgs/Imu` layout).
+    pub fn rotate_covariance(&self, c: [f64; 9]) -> [f64; 9] {
+        match &self.rotation {
+            None => c,
+            Some(r) => {
+                let m = r.matrix() * Matrix3::from_row_slice(&c) * r.matrix().transpose();
+                std::array::from_fn(|k| m[(k / 3, k % 3)])
+            }
+        }
     }
 }
 
@@ -203,6 +276,8 @@ impl Refusals {
 pub struct DecodedCycle {
     pub imu: Imu,
     pub cycle: HaltereRateCycle,
+    /// The reading was beyond full scale (module docs, "Covariance").
+    pub saturated: bool,
 }
 
 /// What one accepted afferents message produced.
@@ -336,7 +411,11 @@ impl CycleAssembler {
 pub struct DecodingStage {
     params: DecodingParams,
     cal: Calibration,
-    variance: f64,
+    /// The measured error of the decoder (module docs, "Covariance").
+    error_model: Arc<ErrorModel>,
+    mounting: Mounting,
+    /// Cycles whose reading was beyond full scale, since the start.
+    saturated: u64,
     decoder: Box<dyn RateDecoder>,
     assembler: CycleAssembler,
     /// State at the end of the last step decoded, `[right, left]`.
@@ -355,8 +434,12 @@ impl DecodingStage {
         params.validate()?;
         let decoder =
             build_decoder(&params.haltere, &cal, None).map_err(|e| e.within("haltere"))?;
-        let mut s = Self {
-            variance: 0.0,
+        let error_model = error_model(&params.haltere, &params.campaniform, &cal)?;
+        let mounting = Mounting::from_rpy(params.mounting_rpy)?;
+        Ok(Self {
+            error_model,
+            mounting,
+            saturated: 0,
             decoder,
             cal,
             assembler: CycleAssembler::default(),
@@ -366,9 +449,7 @@ impl DecodingStage {
             settings_hash: settings_hash(&params.haltere, &params.campaniform),
             refusals: Refusals::default(),
             params,
-        };
-        s.set_variance(s.params.angular_velocity_variance);
-        Ok(s)
+        })
     }
 
     pub fn params(&self) -> &DecodingParams {
@@ -377,9 +458,33 @@ impl DecodingStage {
     pub fn calibration(&self) -> &Calibration {
         &self.cal
     }
-    /// The variance on the output's covariance diagonal, (rad/s)².
-    pub fn variance(&self) -> f64 {
-        self.variance
+    /// The decoder's measured error model and full-scale range.
+    pub fn error_model(&self) -> &ErrorModel {
+        &self.error_model
+    }
+    /// The diagonal of the covariance (body frame, before the mounting
+    /// rotation) of a reading `w` (FRD, rad/s), (rad/s)², and whether it is
+    /// saturated (module docs, "Covariance").
+    pub fn variance_at(&self, w: &[f64; 3]) -> ([f64; 3], bool) {
+        let m = &self.error_model;
+        let saturated = m.is_saturated(w);
+        let v = self.params.angular_velocity_variance;
+        let base = match v >= 0.0 {
+            true => [v; 3],
+            false => m.variance(w),
+        };
+        let raise = match saturated {
+            true => m.full_scale.map(|x| x * x),
+            false => [0.0; 3],
+        };
+        ([0, 1, 2].map(|i| base[i] + raise[i]), saturated)
+    }
+    /// Cycles beyond full scale since the start.
+    pub fn saturated(&self) -> u64 {
+        self.saturated
+    }
+    pub fn mounting(&self) -> &Mounting {
+        &self.mounting
     }
     /// Afferent pairs decoded since the start (lockstep progress).
     pub fn inputs(&self) -> u64 {
@@ -410,6 +515,7 @@ impl DecodingStage {
             outputs: self.outputs,
             assembly: self.assembler.counts(),
             refusals: self.refusals,
+            saturated: self.saturated,
         }
     }
 
@@ -418,14 +524,15 @@ impl DecodingStage {
         self.settings_hash
     }
 
-    /// Sets the output variance; < 0: from the calibration.
+    /// Sets the output variance, (rad/s)²; < 0: the measured error model.
     pub fn set_variance(&mut self, v: f64) {
         self.params.angular_velocity_variance = v;
-        self.variance = if v < 0.0 {
-            calibration_variance(&self.cal)
-        } else {
-            v
-        };
+    }
+    /// Sets the mounting rotation (refused as a whole when not finite).
+    pub fn set_mounting_rpy(&mut self, rpy: [f64; 3]) -> Result<(), FieldError> {
+        self.mounting = Mounting::from_rpy(rpy)?;
+        self.params.mounting_rpy = rpy;
+        Ok(())
     }
     pub fn set_muscle_filter(&mut self, on: bool) {
         self.params.muscle_filter = on;
@@ -565,10 +672,12 @@ impl DecodingStage {
         let accel = r
             .linear_acceleration()
             .filter(|_| self.params.pass_linear_acceleration);
-        estimates
+        let out: Vec<DecodedCycle> = estimates
             .iter()
             .filter_map(|e| self.messages(e, origin, accel, r.input_stamp))
-            .collect()
+            .collect();
+        self.saturated += out.iter().filter(|c| c.saturated).count() as u64;
+        out
     }
 
     /// The Imu and cycle message of one estimate; `None` when not finite.
@@ -584,21 +693,26 @@ impl DecodingStage {
         } else {
             e.body
         };
-        if body.iter().any(|x| !x.is_finite()) {
+        if body.iter().chain(&e.body).any(|x| !x.is_finite()) {
             return None;
         }
-        let w = Vector3::from_body_frd(&BodyFrd::new(body[0], body[1], body[2]));
+        let w = self.mounting.rotate(Vector3::from_body_frd(&BodyFrd::new(
+            body[0], body[1], body[2],
+        )));
+        // FRD → FLU negates y and z: a diagonal covariance is unchanged.
+        let (v, saturated) = self.variance_at(&e.body);
         let at =
             |t: f64| Time::from_nanos(origin_ns + (t * 1e9).round() as i64).unwrap_or_default();
         let header = Header::new(
             at(0.5 * (e.t_start + e.t_end)),
             self.params.frame_id.as_str(),
         );
-        let v = self.variance;
         let mut imu = Imu {
             header: header.clone(),
             angular_velocity: w,
-            angular_velocity_covariance: [v, 0.0, 0.0, 0.0, v, 0.0, 0.0, 0.0, v],
+            angular_velocity_covariance: self
+                .mounting
+                .rotate_covariance([v[0], 0.0, 0.0, 0.0, v[1], 0.0, 0.0, 0.0, v[2]]),
             ..Default::default()
         };
         imu.mark_orientation_unknown();
@@ -617,8 +731,45 @@ impl DecodingStage {
             available,
             angular_velocity: w,
         };
-        Some(DecodedCycle { imu, cycle })
+        Some(DecodedCycle {
+            imu,
+            cycle,
+            saturated,
+        })
     }
+}
+
+/// The error model of the decoder `cal` for these settings: measured once per
+/// process and settings ([`ErrorModel::measure`] with the default spec, 0.1–0.3 s),
+/// then shared, so that a campaign of many flights measures it once.
+fn error_model(
+    haltere: &HaltereParams,
+    field: &CampaniformParams,
+    cal: &Calibration,
+) -> Result<Arc<ErrorModel>, FieldError> {
+    type Cache = Mutex<Vec<(String, Arc<ErrorModel>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let key = format!("{haltere:?}|{field:?}|{cal:?}");
+    let cache = CACHE.get_or_init(Cache::default);
+    if let Some((_, m)) = cache
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .iter()
+        .find(|(k, _)| *k == key)
+    {
+        return Ok(m.clone());
+    }
+    let m = Arc::new(ErrorModel::measure(
+        haltere,
+        field,
+        cal,
+        &ErrorModelSpec::default(),
+    )?);
+    cache
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .push((key, m.clone()));
+    Ok(m)
 }
 
 fn fnv1a(bytes: &[u8]) -> u64 {
@@ -636,6 +787,8 @@ pub struct Counters {
     pub outputs: u64,
     pub assembly: AssemblyCounts,
     pub refusals: Refusals,
+    /// Cycles beyond full scale.
+    pub saturated: u64,
 }
 
 /// Turns the stage's counters into one `diagnostic_msgs/DiagnosticStatus`
@@ -646,7 +799,8 @@ pub struct Counters {
 /// missing θ in the window (every such message is lost), or when afferent
 /// pairs arrived but no rate came out; WARN when no afferent pair arrived
 /// in the window, or cycles were dropped, missing or late, or malformed
-/// afferents were refused; OK otherwise.
+/// afferents were refused, or cycles read beyond full scale (saturated);
+/// OK otherwise.
 #[derive(Debug, Clone, Default)]
 pub struct DiagnosticsWindow {
     last: Option<(f64, Counters)>,
@@ -671,6 +825,7 @@ impl DiagnosticsWindow {
             + d(c.assembly.late, p.assembly.late);
         let new_inputs = d(c.inputs, p.inputs);
         let new_outputs = d(c.outputs, p.outputs);
+        let new_saturated = d(c.saturated, p.saturated);
         let (level, message) = if settings_refused > 0 {
             (
                 DiagnosticStatus::ERROR,
@@ -687,6 +842,11 @@ impl DiagnosticsWindow {
             (
                 DiagnosticStatus::WARN,
                 format!("{dropped} stroke cycles dropped, missing or late"),
+            )
+        } else if new_saturated > 0 {
+            (
+                DiagnosticStatus::WARN,
+                format!("{new_saturated} stroke cycles beyond full scale (saturated)"),
             )
         } else {
             (DiagnosticStatus::OK, "decoding".to_owned())
@@ -709,6 +869,22 @@ impl DiagnosticsWindow {
             kv("cycles_dropped", c.assembly.dropped.to_string()),
             kv("cycles_missing", c.assembly.missing.to_string()),
             kv("cycles_late", c.assembly.late.to_string()),
+            kv("saturated_cycles", c.saturated.to_string()),
+            kv(
+                "full_scale_rad_s",
+                stage
+                    .error_model
+                    .full_scale
+                    .map(|x| format!("{x:.3}"))
+                    .join(" / "),
+            ),
+            kv(
+                "covariance",
+                match stage.params.angular_velocity_variance >= 0.0 {
+                    true => "angular_velocity_variance".to_owned(),
+                    false => "measured".to_owned(),
+                },
+            ),
         ];
         values.extend(
             c.refusals

@@ -16,13 +16,20 @@
 //! embedded pipeline does), then the two sides of each stroke cycle are
 //! paired, decoded and published.
 //!
-//! The output Imu: `header.frame_id` = parameter `frame_id` (body FLU,
-//! REP-103); `header.stamp` = the sim time of the middle of the stroke cycle
-//! the estimate describes; `angular_velocity` = the decoded body rates,
-//! converted once from the dissertation's FRD to FLU; its covariance is
-//! diagonal, `angular_velocity_variance` or, when that is negative, the
-//! quantisation variance of the calibration; `orientation_covariance[0] =
-//! -1` (not provided); `linear_acceleration` (when
+//! The decoder defaults to `calibrated` (the gyro a robot stack wants; the
+//! dissertation's printed (4-6)/(4-7) is `decoder: campaniform`).
+//!
+//! The output Imu: `header.frame_id` = parameter `frame_id` (the robot's
+//! frame, REP-103 FLU); `header.stamp` = the sim time of the middle of the
+//! stroke cycle the estimate describes; `angular_velocity` = the decoded
+//! body rates, converted once from the dissertation's FRD to FLU, then
+//! rotated by `mounting_rpy` (`rate_decoding::stage::Mounting`); its
+//! covariance is R Σ Rᵀ with Σ diagonal: the decoder's measured error
+//! variance at the decoded rate (`rate_decoding::covariance`, measured at
+//! start-up after the calibration), or `angular_velocity_variance` when
+//! that is ≥ 0; a cycle beyond the decoder's full-scale range has every
+//! diagonal term raised by that axis's range squared and is counted as
+//! saturated; `orientation_covariance[0] = -1` (not provided); `linear_acceleration` (when
 //! `pass_linear_acceleration`) is the specific force the afferents carry,
 //! otherwise marked not provided. `/haltere/rate_cycle` carries the same
 //! estimate with the span of its stroke cycle and the stamp of the input Imu
@@ -37,10 +44,11 @@
 //!
 //! **Diagnostics**: once a second (wall time) one `DiagnosticStatus` named
 //! `rate_decoding: haltere gyro` (`rate_decoding::stage::DiagnosticsWindow`):
-//! output and input rates, stroke cycles dropped, missing or late, refusals
-//! by reason, the decoder, its calibration id and the settings hash; level
-//! OK, WARN (no afferents, cycles lost) or ERROR (afferents refused for
-//! their settings, or afferents in and no rate out).
+//! output and input rates, stroke cycles dropped, missing or late,
+//! saturated cycles, refusals by reason, the decoder, its calibration id,
+//! the settings hash, the full-scale range and the covariance source; level
+//! OK, WARN (no afferents, cycles lost, cycles saturated) or ERROR
+//! (afferents refused for their settings, or afferents in and no rate out).
 //!
 //! Malformed or non-finite afferents are rejected with a rate-limited log
 //! line; the node keeps its state. Afferents whose `dt`, `num_sensilla`,
@@ -78,22 +86,30 @@ pub struct DecodingNodeParams {
     pub haltere: HaltereParams,
     /// The campaniform fields [`campaniform.*`], for the calibration.
     pub campaniform: CampaniformParams,
-    /// `campaniform` (spikes, eqs. 4-6/4-7), `midstroke` (the ideal
-    /// continuous mid-stroke decoder of Ch. 3) or `demod` (demodulation at ωh
-    /// and 2ωh), calibrated as in the embedded pipeline; the last two decode
-    /// the θ the afferents carry only when `haltere_sensing` runs with
-    /// `include_deflection: true`. Read-only while the node runs.
+    /// `calibrated` (the default: spikes through the inverse map calibrated
+    /// on combined rates), `campaniform` (alias `printed`: the dissertation's
+    /// (4-6)/(4-7) as printed), `midstroke` (the ideal continuous mid-stroke
+    /// decoder of Ch. 3) or `demod` (demodulation at ωh and 2ωh), calibrated
+    /// as in the embedded pipeline; the last two decode the θ the afferents
+    /// carry only when `haltere_sensing` runs with `include_deflection:
+    /// true`. Read-only while the node runs.
     pub decoder: DecoderKind,
     /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
     pub muscle_filter: bool,
     /// `header.frame_id` of `/haltere/imu` (REP-145: the sensor frame).
     pub frame_id: String,
-    /// Diagonal of `angular_velocity_covariance`, (rad/s)²; < 0: from the
-    /// calibration.
+    /// Diagonal of `angular_velocity_covariance`, (rad/s)², before the
+    /// mounting rotation; < 0 (the default): the decoder's measured error
+    /// at the decoded rate.
     pub angular_velocity_variance: f64,
     /// Pass on the input Imu's `linear_acceleration`, as carried by the
     /// afferents (from the Imu `haltere_sensing` subscribes to).
     pub pass_linear_acceleration: bool,
+    /// Mounting rotation `[roll, pitch, yaw]`, rad (fixed axes x, y, z, as a
+    /// URDF `rpy`): the gyro's orientation in the robot's frame `frame_id`;
+    /// output rates and covariance are rotated by it. Finite; `[0, 0, 0]`:
+    /// the identity.
+    pub mounting_rpy: [f64; 3],
     /// Lockstep with the plant: lockstep QoS on the loop topics and progress
     /// on `/lockstep/rate_decoding` (`docs/lockstep.md`). Read-only.
     pub lockstep: bool,
@@ -110,6 +126,7 @@ impl Default for DecodingNodeParams {
             frame_id: p.frame_id,
             angular_velocity_variance: p.angular_velocity_variance,
             pass_linear_acceleration: p.pass_linear_acceleration,
+            mounting_rpy: p.mounting_rpy,
             lockstep: false,
         }
     }
@@ -126,6 +143,7 @@ impl DecodingNodeParams {
             frame_id: self.frame_id.clone(),
             angular_velocity_variance: self.angular_velocity_variance,
             pass_linear_acceleration: self.pass_linear_acceleration,
+            mounting_rpy: self.mounting_rpy,
         }
     }
 }
@@ -157,13 +175,32 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
         &CalibrationSpec::default(),
     )
     .map_err(|e| StartError::Ros(format!("calibration failed: {e}")))?;
+    let calibrated_s = started.elapsed().as_secs_f64();
     let mut stage =
         DecodingStage::new(params.stage(), cal).map_err(|e| StartError::Ros(e.to_string()))?;
+    let m = stage.error_model();
+    let sigma = |w: f64| {
+        m.variance(&[w, 0.0, 0.0])
+            .map(|v| format!("{:.3}", v.sqrt()))
+            .join("/")
+    };
     ros.log.info(format!(
-        "calibrated the {} decoder in {:.2} s; angular_velocity variance {:.3e} (rad/s)²",
+        "calibrated the {} decoder in {calibrated_s:.2} s, measured its error in {:.2} s: \
+         RMS {} rad/s (roll/pitch/yaw), σ {} rad/s at rest, {} at 1 rad/s; full-scale \
+         range ±{} rad/s; covariance {}",
         params.decoder.name(),
-        started.elapsed().as_secs_f64(),
-        stage.variance()
+        started.elapsed().as_secs_f64() - calibrated_s,
+        m.rms.map(|x| format!("{x:.3}")).join("/"),
+        sigma(0.0),
+        sigma(1.0),
+        m.full_scale.map(|x| format!("{x:.2}")).join("/"),
+        match params.angular_velocity_variance >= 0.0 {
+            true => format!(
+                "{} (rad/s)² (angular_velocity_variance)",
+                params.angular_velocity_variance
+            ),
+            false => "measured".to_owned(),
+        }
     ));
 
     let in_qos = qos::loop_subscription(lockstep);
@@ -201,6 +238,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut deflection_log = RateLimited::new(Duration::from_secs(5));
     let mut mismatch_log = RateLimited::new(Duration::from_secs(5));
     let mut publish_log = RateLimited::new(Duration::from_secs(2));
+    let mut saturation_log = RateLimited::new(Duration::from_secs(5));
     let mut published = 0u64;
     let name = ros
         .fully_qualified_name()
@@ -242,9 +280,14 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                     stage.set_muscle_filter(p.muscle_filter);
                     stage.set_frame_id(&p.frame_id);
                     stage.set_variance(p.angular_velocity_variance);
+                    if let Err(e) = stage.set_mounting_rpy(p.mounting_rpy) {
+                        // Validated before the set was applied; kept as it was.
+                        ros.log.warn(format!("mounting_rpy not applied: {e}"));
+                    }
                     ros.log.info(format!(
-                        "parameters changed: frame_id {:?}, muscle_filter {}, variance {:.3e}",
-                        p.frame_id, p.muscle_filter, stage.variance()
+                        "parameters changed: frame_id {:?}, muscle_filter {}, \
+                         angular_velocity_variance {}, mounting_rpy {:?}",
+                        p.frame_id, p.muscle_filter, p.angular_velocity_variance, p.mounting_rpy
                     ));
                 }
                 continue;
@@ -300,6 +343,16 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             }
         }
         for c in out.cycles {
+            if c.saturated {
+                if let Some(n) = saturation_log.allow() {
+                    let w = c.imu.angular_velocity;
+                    ros.log.warn(format!(
+                        "stroke cycle {} reads ({:.2}, {:.2}, {:.2}) rad/s, beyond the \
+                         full-scale range: covariance raised ({n} more suppressed)",
+                        c.cycle.stroke_cycle, w.x, w.y, w.z
+                    ));
+                }
+            }
             if publish_logged(&imu_pub, c.imu, &mut publish_log, &ros.log, &out_topic).await {
                 published += 1;
             }

@@ -1,0 +1,342 @@
+//! The measured error of a decoder as a covariance, and its full-scale
+//! range: what the `rate_decoding` node puts into
+//! `angular_velocity_covariance` and what it counts as saturated.
+//!
+//! # Measurement
+//! [`ErrorModel::measure`] drives the whole chain (both halteres, eq. 3-12 →
+//! dF2 fields → the decoder in use → (4-3)–(4-5)) with the held-out constant
+//! combined rates of [`crate::accuracy`]: seeded SplitMix64 directions, each
+//! scaled so that its largest axis sits at a uniform 2–100 % of that axis's
+//! own full-scale range ([`ErrorModelSpec`]). Every measured cycle's estimate
+//! *before* the muscle filter (the gyro's per-cycle reading; the filtered
+//! one errs less at a constant rate, so the model is on the safe side for it)
+//! gives the absolute error eᵢ = Ŵᵢ − Wᵢ per FRD body axis, rad/s.
+//!
+//! # Model
+//! Per axis, the variance as a function of the decoded |ω̂|, a table:
+//!
+//! ```text
+//! σᵢ²(|ω̂|) = mean eᵢ² of the measured cycles whose decoded |Ŵ| falls near |ω̂|
+//! ```
+//!
+//! The unsaturated cycles ([`ErrorModel::is_saturated`]; the saturated ones
+//! get the raise below) are sorted by their decoded |Ŵ| and cut into [`BINS`]
+//! bins of equal count; each bin gives its mean decoded |Ŵ| and its mean eᵢ².
+//! Between bin centres σᵢ² is interpolated linearly, beyond the end ones it
+//! is held. It is the measured conditional variance given what the node
+//! knows, the decoded rate. Why a table and not a formula: the measured
+//! errors grow with |ω| but in ways no one low-order form follows for all
+//! four decoders. The printed decoder's grow in proportion to |ω| (the bias
+//! of (4-7): RMS 5–9 % of |W| in roll and pitch and 25–30 % in yaw); the
+//! calibrated decoder's stay at about the field's quantum (RMS 0.01–0.03
+//! rad/s up to 70 % of full scale) and then rise tenfold in the last fifth of
+//! the range as the bursts saturate; the θ references err by the nonlinear
+//! terms of (3-12), which grow faster than |ω|². A fit of a + b·|ω|² (tried)
+//! missed the top bins by 4–30× for the spike decoders and by up to 200× for
+//! the θ ones. A diagonal term never goes below [`MIN_VARIANCE`] (REP-145
+//! reads an all-zero covariance as "unknown").
+//!
+//! The axes are FRD (the dissertation's); the conversion to FLU (x = roll,
+//! y = −pitch, z = −yaw) does not change a diagonal.
+//!
+//! # Full-scale range and saturation
+//! [`full_scale_range`], per axis. For the spike decoders it is
+//! [`rated_fraction`] (80 %) of the field's full scale, the single-axis rate
+//! at which the peak tension reaches the top threshold θmax
+//! ([`crate::calibrated::full_scale`]: ±6.11 / ±3.53 / ±4.78 rad/s for the
+//! Ch. 4 settings, so ±4.89 / ±2.82 / ±3.82 rad/s): the range in which the
+//! issue-11 accuracy targets are stated and met, and past which the errors of
+//! both spike decoders grow two- to fivefold as the bursts saturate. (The
+//! datasheet's full-scale ranges of the printed decoder, ±5 / ±3 / ±5, are
+//! where its single-axis output still reaches 95 % of the input.) The θ
+//! decoders do not saturate; their range is the one the datasheet verified,
+//! [`crate::datasheet::DatasheetSpec::full_scale`] (35 rad/s = 2000 °/s,
+//! Table 5-1), on every axis.
+//!
+//! A decoded cycle is **saturated** when any axis reads beyond its
+//! full-scale range ([`ErrorModel::is_saturated`]). Its variance is raised on
+//! every axis by the square of that axis's range
+//! ([`ErrorModel::saturated_variance`]): the true rate may be anywhere past
+//! the edge, and the spike decoders read all three axes from the same
+//! bursts, so no axis of that cycle is trusted.
+
+use crate::accuracy::{test_rates, ConstantRateSpec};
+use crate::calibration::{build_decoder, Calibration, DecoderKind};
+use crate::datasheet::DatasheetSpec;
+use crate::sim::{run, ConstantRates};
+use haltere_frames::FieldError;
+use haltere_sensing::campaniform::CampaniformParams;
+use haltere_sensing::HaltereParams;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Smallest diagonal term, (rad/s)²: (1 µrad/s)². Only the θ references
+/// come near it; REP-145 reads an all-zero covariance as "unknown".
+pub const MIN_VARIANCE: f64 = 1e-12;
+
+/// Bins of equal count over the decoded |Ŵ| in the table.
+pub const BINS: usize = 10;
+
+/// The held-out rates of the measurement (see the module docs): the
+/// [`ConstantRateSpec`] of [`crate::accuracy`], each rate's largest axis at
+/// 2–100 % of that axis's full-scale range ([`full_scale_range`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ErrorModelSpec {
+    pub rates: ConstantRateSpec,
+}
+
+impl Default for ErrorModelSpec {
+    fn default() -> Self {
+        Self {
+            rates: ConstantRateSpec {
+                samples: 400,
+                seed: 1,
+                min_fraction: 0.02,
+                max_fraction: 1.0,
+                settle_cycles: 2,
+                measure_cycles: 4,
+            },
+        }
+    }
+}
+
+/// The fraction of the field's full scale that the spike decoders' range
+/// covers: 80 %, the range of the accuracy targets
+/// ([`ConstantRateSpec::default`]`.max_fraction`, issue 11).
+pub fn rated_fraction() -> f64 {
+    ConstantRateSpec::default().max_fraction
+}
+
+/// Full-scale range `[roll, pitch, yaw]` (FRD axes, rad/s) of the decoder of
+/// `cal` for this haltere and field (module docs): for the spike decoders
+/// [`rated_fraction`] × the field's full scale
+/// ([`crate::calibrated::full_scale`]), for the θ decoders the datasheet's
+/// verified range on every axis.
+pub fn full_scale_range(
+    params: &HaltereParams,
+    field: &CampaniformParams,
+    cal: &Calibration,
+) -> Result<[f64; 3], FieldError> {
+    let field_fs = match cal {
+        Calibration::Calibrated(c) => c.tables().full_scale,
+        Calibration::Campaniform(_) => crate::calibrated::full_scale(params, field)?,
+        Calibration::Midstroke(_) | Calibration::Demod(_) => {
+            return Ok([DatasheetSpec::default().full_scale; 3])
+        }
+    };
+    Ok(field_fs.map(|x| rated_fraction() * x))
+}
+
+/// One bin of the table: its cycles' mean decoded |Ŵ| and mean error².
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBin {
+    /// Range of the decoded |Ŵ| over the bin, rad/s.
+    pub rate_norm: [f64; 2],
+    /// Mean decoded |Ŵ| of the bin, rad/s: where the table holds `variance`.
+    pub centre: f64,
+    /// Mean eᵢ² over the bin's cycles, (rad/s)², `[roll, pitch, yaw]`.
+    pub variance: [f64; 3],
+    /// Cycles in the bin.
+    pub cycles: usize,
+}
+
+/// A decoder's per-axis error model and full-scale range (module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorModel {
+    pub decoder: DecoderKind,
+    /// Full-scale range `[roll, pitch, yaw]`, rad/s ([`full_scale_range`]).
+    pub full_scale: [f64; 3],
+    /// The table, in order of |Ŵ|.
+    pub bins: Vec<ErrorBin>,
+    /// RMS error per axis over the unsaturated cycles, rad/s.
+    pub rms: [f64; 3],
+    /// Cycles measured, and those of them saturated (left out of the table).
+    pub cycles: usize,
+    pub saturated_cycles: usize,
+    pub spec: ErrorModelSpec,
+}
+
+impl ErrorModel {
+    /// Measures the model of the decoder `cal` (module docs). Deterministic:
+    /// the rates come from a seeded stream and every sum runs in one order.
+    pub fn measure(
+        params: &HaltereParams,
+        field: &CampaniformParams,
+        cal: &Calibration,
+        spec: &ErrorModelSpec,
+    ) -> Result<Self, FieldError> {
+        let fs = full_scale_range(params, field, cal)?;
+        let errors = cycle_errors(params, field, cal, fs, &spec.rates)?;
+        Ok(Self::fit(cal.kind(), fs, &errors, spec))
+    }
+
+    /// The table of `(decoded Ŵ, e)` pairs (module docs).
+    fn fit(
+        decoder: DecoderKind,
+        full_scale: [f64; 3],
+        errors: &[CycleError],
+        spec: &ErrorModelSpec,
+    ) -> Self {
+        let mut m = Self {
+            decoder,
+            full_scale,
+            bins: Vec::new(),
+            rms: [0.0; 3],
+            cycles: errors.len(),
+            saturated_cycles: 0,
+            spec: *spec,
+        };
+        let norm = |w: &[f64; 3]| w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let mut kept: Vec<(f64, [f64; 3])> = errors
+            .iter()
+            .filter(|(w, _)| !m.is_saturated(w))
+            .map(|(w, e)| (norm(w), *e))
+            .collect();
+        m.saturated_cycles = errors.len() - kept.len();
+        kept.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let n = kept.len().max(1) as f64;
+        m.rms = [0, 1, 2].map(|i| (kept.iter().map(|(_, e)| e[i] * e[i]).sum::<f64>() / n).sqrt());
+        m.bins = kept
+            .chunks(kept.len().div_ceil(BINS).max(1))
+            .map(|c| {
+                let k = 1.0 / c.len() as f64;
+                ErrorBin {
+                    rate_norm: [c[0].0, c[c.len() - 1].0],
+                    centre: k * c.iter().map(|(w, _)| w).sum::<f64>(),
+                    variance: [0, 1, 2]
+                        .map(|i| k * c.iter().map(|(_, e)| e[i] * e[i]).sum::<f64>()),
+                    cycles: c.len(),
+                }
+            })
+            .collect();
+        m
+    }
+
+    /// σᵢ² at the body rate `w` (FRD, rad/s; the decoded one at run time),
+    /// (rad/s)², each at least [`MIN_VARIANCE`]: the table at |w|.
+    pub fn variance(&self, w: &[f64; 3]) -> [f64; 3] {
+        let x = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let v = match self.bins.iter().position(|b| b.centre >= x) {
+            None => self.bins.last().map_or([0.0; 3], |b| b.variance),
+            Some(0) => self.bins[0].variance,
+            Some(j) => {
+                let (lo, hi) = (&self.bins[j - 1], &self.bins[j]);
+                let t = (x - lo.centre) / (hi.centre - lo.centre);
+                [0, 1, 2].map(|i| lo.variance[i] + t * (hi.variance[i] - lo.variance[i]))
+            }
+        };
+        v.map(|x| x.max(MIN_VARIANCE))
+    }
+
+    /// Whether a reading `w` (FRD, rad/s) is saturated: some axis beyond
+    /// its full-scale range.
+    pub fn is_saturated(&self, w: &[f64; 3]) -> bool {
+        (0..3).any(|i| w[i].abs() > self.full_scale[i])
+    }
+
+    /// The variance of a saturated reading: [`Self::variance`] + FSᵢ² on
+    /// every axis.
+    pub fn saturated_variance(&self, w: &[f64; 3]) -> [f64; 3] {
+        let v = self.variance(w);
+        [0, 1, 2].map(|i| v[i] + self.full_scale[i] * self.full_scale[i])
+    }
+}
+
+/// One measured cycle: (decoded Ŵ, error Ŵ − W), FRD, rad/s.
+pub type CycleError = ([f64; 3], [f64; 3]);
+
+/// Every measured cycle's [`CycleError`], in the order of the rates.
+pub fn cycle_errors(
+    params: &HaltereParams,
+    field: &CampaniformParams,
+    cal: &Calibration,
+    full_scale: [f64; 3],
+    spec: &ConstantRateSpec,
+) -> Result<Vec<CycleError>, FieldError> {
+    spec.validate()?;
+    let rates = test_rates(spec, full_scale);
+    let duration = f64::from(spec.settle_cycles + spec.measure_cycles + 1) * params.period();
+    let per_rate: Vec<Vec<CycleError>> = rates
+        .par_iter()
+        .map(|w| {
+            let r = run(
+                params,
+                field,
+                build_decoder(params, cal, None)?,
+                &ConstantRates(*w),
+                duration,
+                false,
+            )?;
+            let n = r.cycles.len();
+            Ok(r.cycles[n.saturating_sub(spec.measure_cycles as usize)..]
+                .iter()
+                .map(|c| {
+                    let e = Vector3::from(c.body) - w;
+                    (c.body, [e.x, e.y, e.z])
+                })
+                .collect())
+        })
+        .collect::<Result<_, FieldError>>()?;
+    Ok(per_rate.into_iter().flatten().collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bin(centre: f64, v: f64) -> ErrorBin {
+        ErrorBin {
+            rate_norm: [centre, centre],
+            centre,
+            variance: [v, 2.0 * v, 3.0 * v],
+            cycles: 1,
+        }
+    }
+
+    fn model() -> ErrorModel {
+        ErrorModel {
+            decoder: DecoderKind::Calibrated,
+            full_scale: [6.0, 3.0, 5.0],
+            bins: vec![bin(1.0, 1e-4), bin(3.0, 3e-4), bin(5.0, 1e-3)],
+            rms: [0.0; 3],
+            cycles: 3,
+            saturated_cycles: 0,
+            spec: ErrorModelSpec::default(),
+        }
+    }
+
+    #[test]
+    fn the_table_interpolates_between_bin_centres_and_holds_beyond() {
+        let m = model();
+        let close = |a: [f64; 3], b: [f64; 3]| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-15);
+        assert!(close(m.variance(&[0.0; 3]), [1e-4, 2e-4, 3e-4]));
+        assert!(close(m.variance(&[1.0, 0.0, 0.0]), [1e-4, 2e-4, 3e-4]));
+        // |w| = 2: halfway between the first two centres.
+        assert!(close(m.variance(&[0.0, 1.2, -1.6]), [2e-4, 4e-4, 6e-4]));
+        assert!(close(
+            m.variance(&[0.0, 0.0, 4.0]),
+            [6.5e-4, 13e-4, 19.5e-4]
+        ));
+        assert!(close(m.variance(&[9.0, 0.0, 0.0]), [1e-3, 2e-3, 3e-3]));
+        // Never zero.
+        let z = ErrorModel {
+            bins: vec![bin(1.0, 0.0)],
+            ..model()
+        };
+        assert_eq!(z.variance(&[0.0; 3]), [MIN_VARIANCE; 3]);
+    }
+
+    #[test]
+    fn saturation_is_beyond_the_range_on_any_axis_and_raises_every_axis() {
+        let m = model();
+        assert!(!m.is_saturated(&[6.0, -3.0, 5.0]));
+        assert!(m.is_saturated(&[6.01, 0.0, 0.0]));
+        assert!(m.is_saturated(&[0.0, -3.01, 0.0]));
+        assert!(m.is_saturated(&[0.0, 0.0, -5.01]));
+        let w = [0.0, 3.01, 0.0];
+        let (v, s) = (m.variance(&w), m.saturated_variance(&w));
+        assert_eq!(s, [v[0] + 36.0, v[1] + 9.0, v[2] + 25.0]);
+    }
+}
