@@ -57,7 +57,8 @@ rate_decoding:
     lockstep: false
     haltere: *haltere
     campaniform: *campaniform
-    decoder: campaniform         # campaniform | midstroke | demod (needs include_deflection)
+    decoder: campaniform         # the printed (4-6)/(4-7), as haltere fly | calibrated | midstroke | demod
+                                 # (the last two need include_deflection)
     frame_id: base_link
 
 behaviour:
