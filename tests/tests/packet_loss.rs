@@ -1,0 +1,230 @@
+//! Issue 12 §3, packet loss. Every node process drops 10 % of the UDP
+//! datagrams it receives, through the vendored RustDDS's test-only receive
+//! hook (`HALTERE_TEST_RX_LOSS=0.1`, seeded by `HALTERE_TEST_RX_LOSS_SEED`;
+//! `vendor/rustdds/HALTERE.md`). So each hop between two nodes, and each
+//! ACKNACK and Heartbeat back, is lost with probability 0.1, discovery
+//! included.
+//!
+//! * Lockstep (reliable on every loop topic): a 0.5 s flight gives the
+//!   loss-free run's `trajectory.csv` and `summary.json` byte for byte.
+//! * Free-run (sensor-data QoS, best-effort readers): the fly still reaches
+//!   the target of a short scenario, for two loss seeds.
+//! * The gyro at 1 kHz rclpy input: stroke cycles lost with best-effort
+//!   afferents, with and without `include_deflection` (`#[ignore]`: a
+//!   measurement, `cargo test -p haltere_system_tests --test packet_loss --
+//!   --ignored --nocapture`).
+//!
+//! The 10 s lockstep benchmark is `scripts/bench_packet_loss.sh`.
+//! Domains 145-149 belong to this file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use haltere_system_tests::{haltere_with_fly_nodes, python, repo_root, Graph};
+use serde_json::Value;
+
+const LOSS: &str = "0.1";
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("haltere_packet_loss_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn text(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout)
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// `haltere fly --graph --seed 1 --duration 0.5` on `domain`, `loss` (None:
+/// the hook off); returns the output folder and the flight's wall time, s.
+fn lockstep(domain: u16, loss: Option<&str>, name: &str) -> (PathBuf, f64) {
+    let out = tmp(name);
+    let mut cmd = Command::new(haltere_with_fly_nodes());
+    cmd.args(["fly", "--graph", "--seed", "1", "--duration", "0.5"])
+        .args(["--domain-id", &domain.to_string(), "--out"])
+        .arg(&out)
+        .env_remove("HALTERE_TEST_RX_LOSS")
+        .stdin(Stdio::null());
+    if let Some(p) = loss {
+        cmd.env("HALTERE_TEST_RX_LOSS", p)
+            .env("HALTERE_TEST_RX_LOSS_SEED", "7");
+    }
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{name} failed:\n{}", text(&o));
+    let t = read_json(&out.join("graph/timing.json"));
+    (out, t["wall_flight_s"].as_f64().unwrap())
+}
+
+#[test]
+fn lockstep_at_10_percent_loss_flies_the_loss_free_trajectory() {
+    let (clean, wall_clean) = lockstep(145, None, "lockstep_clean");
+    let (lossy, wall_lossy) = lockstep(146, Some(LOSS), "lockstep_lossy");
+    // The hook was on in every node (each says so once on stderr).
+    let log = std::fs::read_to_string(lossy.join("graph/nodes.log")).unwrap();
+    for node in [
+        "fly_plant",
+        "haltere_sensing",
+        "rate_decoding",
+        "behaviour",
+        "flight_control",
+    ] {
+        assert!(
+            log.lines()
+                .any(|l| l.starts_with(&format!("[{node}]"))
+                    && l.contains("TEST-ONLY receive loss 0.1")),
+            "{node} did not run with the receive loss"
+        );
+    }
+    for f in ["trajectory.csv", "summary.json"] {
+        let (a, b) = (
+            std::fs::read(clean.join(f)).unwrap(),
+            std::fs::read(lossy.join(f)).unwrap(),
+        );
+        assert!(a == b, "{f} at 10 % loss differs from the loss-free run's");
+    }
+    eprintln!(
+        "lockstep 0.5 s: loss-free {wall_clean:.2} s, 10 % loss {wall_lossy:.2} s wall \
+         ({:.1}x), trajectory and summary bit-identical",
+        wall_lossy / wall_clean
+    );
+}
+
+/// `haltere launch launch_configs/fly.yaml` (free-run) on a scenario whose
+/// target lies on the path (reached at about 1 s loss-free), at 10 % loss.
+struct Launch {
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Launch {
+    fn start(domain: u16, seed: &str) -> Launch {
+        let log = tmp(&format!("free_run_{seed}.log"));
+        let out = std::fs::File::create(&log).unwrap();
+        let child = Command::new(haltere_with_fly_nodes())
+            .arg("launch")
+            .arg(repo_root().join("launch_configs/fly.yaml"))
+            .args(["--domain-id", &domain.to_string(), "--scenario"])
+            .arg(repo_root().join("tests/data/arena2_target_on_path.yaml"))
+            .env("HALTERE_TEST_RX_LOSS", LOSS)
+            .env("HALTERE_TEST_RX_LOSS_SEED", seed)
+            .stdin(Stdio::null())
+            .stdout(out.try_clone().unwrap())
+            .stderr(out)
+            .spawn()
+            .expect("start haltere launch");
+        Launch {
+            child: Some(child),
+            log,
+        }
+    }
+
+    fn text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// The plant's "flight ended …" line, polled until `deadline`.
+    fn wait_for_end(&mut self, within: Duration) -> Option<String> {
+        let deadline = Instant::now() + within;
+        while Instant::now() < deadline {
+            if let Some(l) = self.text().lines().find(|l| l.contains("flight ended at")) {
+                return Some(l.to_owned());
+            }
+            if self.child.as_mut().unwrap().try_wait().unwrap().is_some() {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            unsafe {
+                libc::kill(c.id() as i32, libc::SIGINT);
+            }
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while c.try_wait().unwrap().is_none() {
+                if Instant::now() > deadline {
+                    let _ = c.kill();
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn free_run_at_10_percent_loss_still_reaches_the_target() {
+    for (domain, seed) in [(147, "1"), (148, "2")] {
+        let mut launch = Launch::start(domain, seed);
+        let end = launch.wait_for_end(Duration::from_secs(30));
+        let log = launch.text();
+        drop(launch);
+        let end = end.unwrap_or_else(|| panic!("seed {seed}: the flight did not end:\n{log}"));
+        assert!(
+            log.contains("TEST-ONLY receive loss 0.1"),
+            "the receive loss was not on:\n{log}"
+        );
+        assert!(
+            end.contains("reached_target"),
+            "seed {seed}: at 10 % loss the fly did not reach the target: {end}\n{log}"
+        );
+        eprintln!("free-run, 10 % loss, seed {seed}: {end}");
+    }
+}
+
+/// `/haltere/imu` samples (one per complete stroke cycle) rclpy receives
+/// from the gyro graph for 2.3 s of 1 kHz rclpy Imu, with `sensing` extra
+/// arguments and the receive loss `loss` in both nodes.
+fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>) -> usize {
+    let env: Vec<(&str, &str)> = match loss {
+        Some(p) => vec![("HALTERE_TEST_RX_LOSS", p)],
+        None => vec![],
+    };
+    let mut graph = Graph::start_in_env(domain, sensing, &[], &env);
+    let out = tmp(&format!("gyro_{domain}_{}.json", loss.unwrap_or("0")));
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "0.3", "2.0"],
+        domain,
+    )
+    .env_remove("HALTERE_TEST_RX_LOSS")
+    .status()
+    .unwrap();
+    graph.stop();
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    read_json(&out)["received"].as_array().unwrap().len()
+}
+
+#[test]
+#[ignore = "a measurement (about 40 s): see the file's doc comment"]
+fn gyro_stroke_cycles_lost_at_10_percent_loss() {
+    let deflection: &[&str] = &["-p", "include_deflection:=true"];
+    let mut rows = Vec::new();
+    for (label, sensing, domain) in [
+        ("without include_deflection", &[][..], 149),
+        ("with include_deflection", deflection, 149),
+    ] {
+        let clean = gyro_cycles(domain, sensing, None);
+        let lossy = gyro_cycles(domain, sensing, Some(LOSS));
+        rows.push(format!(
+            "{label}: {clean} stroke cycles decoded loss-free, {lossy} at 10 % loss: {} lost ({:.0} %)",
+            clean.saturating_sub(lossy),
+            100.0 * clean.saturating_sub(lossy) as f64 / clean.max(1) as f64
+        ));
+        assert!(clean > 300, "{label}: only {clean} cycles loss-free");
+    }
+    for r in &rows {
+        eprintln!("{r}");
+    }
+}
