@@ -36,9 +36,15 @@ haltere_sensing:
 
 rate_decoding:
   ros__parameters:
-    decoder: campaniform         # campaniform: spikes, eqs. (4-6)/(4-7) | midstroke (Ch. 3)
-                                 # | demod; the last two need include_deflection: true
+    decoder: calibrated          # calibrated: spikes through the inverse map calibrated on
+                                 # combined rates (the gyro default) | campaniform (alias
+                                 # printed): the dissertation's eqs. (4-6)/(4-7) as printed
+                                 # | midstroke (Ch. 3) | demod; the last two need
+                                 # include_deflection: true
     muscle_filter: false         # true: the §5.3.3 muscle-filtered estimate
-    frame_id: base_link          # REP-145 sensor frame of /haltere/imu
-    angular_velocity_variance: -1.0  # (rad/s)^2; < 0: from the calibration
+    frame_id: base_link          # REP-145 frame of /haltere/imu (the robot's, after mounting_rpy)
+    angular_velocity_variance: -1.0  # (rad/s)^2 on the diagonal; < 0: the decoder's measured
+                                     # error at the decoded rate (docs/ros.md)
     pass_linear_acceleration: true   # from the input Imu, as the afferents carry it
+    mounting_rpy: [0.0, 0.0, 0.0]    # rad, [roll, pitch, yaw] of the gyro in frame_id (URDF rpy,
+                                     # fixed axes x, y, z): rotates rates and covariance

@@ -2,10 +2,10 @@
 
 Modes (ROS_DOMAIN_ID from the environment; run under `timeout -k`):
 
-  feed OUT.json RATE_HZ CONSTANT_S CH4_S
+  feed OUT.json RATE_HZ CONSTANT_S CH4_S [ROLL,PITCH,YAW]
       Publishes sensor_msgs/Imu on /fly/imu/truth with rclpy's default QoS
       (reliable, keep-last 10) at RATE_HZ: first CONSTANT_S seconds of
-      constant rates, then CH4_S seconds of the Ch. 4 test case
+      constant rates (CONSTANT_FRD, or the FRD rad/s given), then CH4_S seconds of the Ch. 4 test case
       roll = sin(5 pi t), pitch = sin(10 pi t), yaw = sin(15 pi t) rad/s
       (dissertation FRD axes; REP-103 FLU on the wire: x = roll,
       y = -pitch, z = -yaw), linear_acceleration (0, 0, 9.80665). It
@@ -34,9 +34,9 @@ CONSTANT_FRD = (0.8, -0.5, 1.2)  # rad/s, roll, pitch, yaw (FRD)
 BASE_SEC = 100
 
 
-def truth_frd(t, constant_s):
+def truth_frd(t, constant_s, constant=CONSTANT_FRD):
     if t < constant_s:
-        return CONSTANT_FRD
+        return constant
     u = t - constant_s
     return (math.sin(5 * math.pi * u), math.sin(10 * math.pi * u), math.sin(15 * math.pi * u))
 
@@ -47,7 +47,7 @@ def spin_for(node, seconds):
         rclpy.spin_once(node, timeout_sec=0.01)
 
 
-def feed(node, out, rate_hz, constant_s, ch4_s):
+def feed(node, out, rate_hz, constant_s, ch4_s, constant=CONSTANT_FRD):
     received = []
     pub = node.create_publisher(Imu, "/fly/imu/truth", 10)
     node.create_subscription(
@@ -101,7 +101,7 @@ def feed(node, out, rate_hz, constant_s, ch4_s):
         wait = t0 + t - time.monotonic()
         if wait > 0:
             time.sleep(wait)
-        roll, pitch, yaw = truth_frd(t, constant_s)
+        roll, pitch, yaw = truth_frd(t, constant_s, constant)
         stamp_ns = BASE_SEC * 1_000_000_000 + int(round(t * 1e9))
         m = Imu()
         m.header.stamp.sec = stamp_ns // 1_000_000_000
@@ -218,7 +218,8 @@ def main():
     node = Node("gyro_peer")
     try:
         if mode == "feed":
-            rc = feed(node, out, float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]))
+            constant = tuple(float(x) for x in sys.argv[6].split(",")) if len(sys.argv) > 6 else CONSTANT_FRD
+            rc = feed(node, out, float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), constant)
         elif mode == "graph":
             rc = graph(node, out)
         elif mode == "params":

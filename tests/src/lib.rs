@@ -229,20 +229,22 @@ impl Drop for Graph {
     }
 }
 
-/// One `/haltere/imu` output: stamp (ns) and angular velocity (FLU, rad/s).
+/// One `/haltere/imu` output: stamp (ns), angular velocity (FLU, rad/s) and
+/// its covariance ((rad/s)², row-major).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GyroOut {
     pub stamp_ns: i64,
     pub w_flu: [f64; 3],
+    pub cov: [f64; 9],
 }
 
 /// The embedded gyro pipeline with the default parameters (those of the
-/// committed params file): the sensing and decoding stages the two nodes
+/// committed params file, decoder `calibrated`): the sensing and decoding stages the two nodes
 /// wrap, fed the same `sensor_msgs/Imu` in-process, without DDS. Input:
 /// `(stamp ns, angular velocity FLU)`. (That the stages' per-cycle framing
 /// changes no estimate is `rate_decoding`'s test `stages.rs`.)
 pub fn embedded_gyro(samples: &[(i64, [f64; 3])]) -> Vec<GyroOut> {
-    embedded_gyro_with(DecoderKind::Campaniform, samples)
+    embedded_gyro_with(DecoderKind::Calibrated, samples)
 }
 
 /// [`embedded_gyro`] with the decoder `kind`, calibrated as `rate_decoding`
@@ -254,7 +256,7 @@ pub fn embedded_gyro_with(kind: DecoderKind, samples: &[(i64, [f64; 3])]) -> Vec
     let mut sensing = SensingStage::new(SensingParams {
         haltere,
         campaniform,
-        include_deflection: kind != DecoderKind::Campaniform,
+        include_deflection: kind.needs_deflection(),
         ..Default::default()
     })
     .unwrap();
@@ -283,6 +285,7 @@ pub fn embedded_gyro_with(kind: DecoderKind, samples: &[(i64, [f64; 3])]) -> Vec
                 out.push(GyroOut {
                     stamp_ns: c.imu.header.stamp.as_nanos(),
                     w_flu: [v.x, v.y, v.z],
+                    cov: c.imu.angular_velocity_covariance,
                 });
             }
         }

@@ -7,7 +7,7 @@
 use std::process::Stdio;
 use std::time::Instant;
 
-use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, Graph};
+use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, Graph, GyroOut};
 use rate_decoding::DecoderKind;
 use serde_json::Value;
 
@@ -39,10 +39,17 @@ fn assert_clean_exit(graph: &mut Graph) {
 
 /// (a) rclpy publishes truth Imu at 1 kHz (constant rates for 0.3 s, then
 /// the Ch. 4 case for 0.2 s) and receives `/haltere/imu`; every decoded rate
-/// equals the embedded pipeline's for the same samples.
+/// and its covariance equal the embedded pipeline's for the same samples
+/// (the default decoder, `calibrated`).
 #[test]
 fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
-    feed_and_compare(80, DecoderKind::Campaniform, &[]);
+    feed_and_compare(80, DecoderKind::Calibrated, &[]);
+}
+
+/// (a) with the dissertation's printed decoder, `decoder:=campaniform`.
+#[test]
+fn printed_decoder_over_the_graph_equals_the_embedded_pipeline() {
+    feed_and_compare(91, DecoderKind::Campaniform, &[]);
 }
 
 /// (a) with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` for both nodes and the
@@ -52,7 +59,7 @@ fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
 fn the_localhost_discovery_range_talks_to_rclpy() {
     feed_and_compare(
         88,
-        DecoderKind::Campaniform,
+        DecoderKind::Calibrated,
         &[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")],
     );
 }
@@ -153,9 +160,9 @@ fn a_theta_decoder_without_theta_in_the_afferents_says_how_to_enable_it() {
 fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
     let started = Instant::now();
     let arg = format!("decoder:={}", decoder.name());
-    let sensing: &[&str] = match decoder {
-        DecoderKind::Campaniform => &[],
-        _ => &["-p", "include_deflection:=true"],
+    let sensing: &[&str] = match decoder.needs_deflection() {
+        false => &[],
+        true => &["-p", "include_deflection:=true"],
     };
     let mut graph = Graph::start_in_env(domain, sensing, &["-p", &arg], env);
     let out = tmp(&format!("feed_{}_{domain}.json", decoder.name()));
@@ -226,9 +233,7 @@ fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
         }
         assert_eq!(r["frame_id"], "base_link");
         assert_eq!(r["orientation_cov0"].as_f64(), Some(-1.0));
-        if decoder == DecoderKind::Campaniform {
-            assert!(r["w_cov"][0].as_f64().unwrap() > 0.0);
-        }
+        assert_covariance(r, e, i);
         assert_eq!(
             r["a"][2].as_f64(),
             Some(9.80665),
@@ -241,6 +246,119 @@ fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
         first[0] > 0.0 && first[1] > 0.0 && first[2] < 0.0,
         "{first:?}"
     );
+}
+
+/// The received covariance is the embedded one (the measured error model
+/// at the decoded rate), diagonal and positive.
+fn assert_covariance(r: &Value, e: &GyroOut, i: usize) {
+    let cov: Vec<f64> = r["w_cov"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (k, (got, want)) in cov.iter().zip(&e.cov).enumerate() {
+        assert!(
+            (got - want).abs() <= 1e-9 * want.abs().max(1e-12),
+            "output {i} covariance[{k}]: {got} vs {want}"
+        );
+    }
+    assert!([0, 4, 8].iter().all(|&k| cov[k] > 0.0), "{cov:?}");
+}
+
+/// rclpy feeds a constant roll of 12 rad/s FRD, beyond the calibrated
+/// decoder's full-scale range (±4.89 rad/s roll for these settings): every
+/// `/haltere/imu` carries the embedded covariance, raised past the range²,
+/// and `/diagnostics` reports `saturated_cycles` at WARN.
+#[test]
+fn a_rate_beyond_full_scale_raises_the_covariance_and_is_reported_saturated() {
+    let domain = 92;
+    let mut graph = Graph::start(domain, &[]);
+    let out = tmp("feed_saturated.json");
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &[
+            "feed",
+            out.to_str().unwrap(),
+            "1000",
+            "1.5",
+            "0",
+            "12.0,0.0,0.0",
+        ],
+        domain,
+    )
+    .status()
+    .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    let v = read_json(&out);
+    let sent: Vec<(i64, [f64; 3])> = v["sent"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let w = s["w"].as_array().unwrap();
+            (
+                s["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
+            )
+        })
+        .collect();
+    let expected = embedded_gyro_with(DecoderKind::Calibrated, &sent);
+    let received = v["received"].as_array().unwrap();
+    assert!(received.len() >= 250, "{} received", received.len());
+    for (i, r) in received.iter().enumerate().skip(5) {
+        let stamp = r["stamp_ns"].as_i64().unwrap();
+        let e = expected
+            .iter()
+            .find(|e| (stamp - e.stamp_ns).abs() <= 1_000)
+            .unwrap_or_else(|| panic!("output {i}: stamp {stamp} not in the embedded output"));
+        assert_covariance(r, e, i);
+        // Raised by at least the roll range², (0.8 · 6.11 rad/s)².
+        assert!(r["w_cov"][0].as_f64().unwrap() > 23.0, "{r}");
+    }
+    let ours: Vec<&Value> = v["diagnostics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|d| d["name"] == "rate_decoding: haltere gyro")
+        .collect();
+    let saturated = |d: &Value| {
+        d["values"]["saturated_cycles"]
+            .as_str()
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+    };
+    assert!(
+        ours.iter().any(|d| d["level"] == 1
+            && saturated(d) > 0
+            && d["message"].as_str().unwrap().contains("full scale")),
+        "{ours:?}"
+    );
+    let last = ours.last().unwrap();
+    assert!(saturated(last) as usize >= received.len() - 10, "{last}");
+}
+
+/// A mounting rotation that is not finite stops `rate_decoding` at
+/// start-up with exit code 2, naming the parameter (no DDS traffic).
+#[test]
+fn a_non_finite_mounting_rotation_is_refused_at_start_up() {
+    let params =
+        haltere_system_tests::repo_root().join("launch_configs/params/haltere_gyro.params.yaml");
+    let out = std::process::Command::new(node_bin_dir().join("rate_decoding"))
+        .args(["--ros-args", "--params-file"])
+        .arg(&params)
+        .args(["-p", "mounting_rpy:=[0.0, .nan, 0.0]"])
+        .env("ROS_DOMAIN_ID", "93")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(text.contains("mounting_rpy"), "{text}");
 }
 
 /// (b) rclpy's graph API sees our nodes, topics and their types.
@@ -295,6 +413,7 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
         "decoder",
         "frame_id",
         "angular_velocity_variance",
+        "mounting_rpy",
         "haltere.natural_freq_hz",
     ] {
         assert!(names.contains(&want), "{want} not in {names:?}");
@@ -343,7 +462,7 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
     assert_eq!(v["set_frame_id"]["successful"], true);
     assert_eq!(
         v["decoder_after"],
-        serde_json::json!(["imu_link", "campaniform"])
+        serde_json::json!(["imu_link", "calibrated"])
     );
 }
 
