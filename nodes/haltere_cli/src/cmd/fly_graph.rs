@@ -834,6 +834,21 @@ mod tests {
         loaded.params.0
     }
 
+    /// The decoding section names its decoder for every decoder, so the
+    /// node (whose own default is `calibrated`) decodes as the embedded run.
+    #[test]
+    fn the_decoder_is_always_written_explicitly() {
+        for kind in rate_decoding::DecoderKind::ALL {
+            let cfg = SimConfig {
+                decoder: kind,
+                ..SimConfig::default()
+            };
+            let s = stage_sections(&LoopParams::from_config(&cfg).unwrap()).unwrap();
+            assert_eq!(s[2].0, "rate_decoding");
+            assert_eq!(s[2].1["decoder"], kind.name());
+        }
+    }
+
     /// Every stage parameter survives the params file and the nodes' loader
     /// bit for bit, also away from the defaults; so does the species file.
     #[test]
