@@ -184,17 +184,33 @@ fn free_run_at_10_percent_loss_still_reaches_the_target() {
 
 /// `/haltere/imu` samples (one per complete stroke cycle) rclpy receives
 /// from the gyro graph for 2.3 s of 1 kHz rclpy Imu, with `sensing` extra
-/// arguments and the receive loss `loss` in both nodes.
-fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>) -> usize {
+/// arguments and the receive loss `loss` in both nodes. `reliable`: both
+/// nodes with `lockstep:=true` (reliable afferents, the lockstep QoS) and
+/// the rclpy peer with matching QoS (`tests/py/reliable_feed.py`).
+fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, reliable: bool) -> usize {
     let env: Vec<(&str, &str)> = match loss {
         Some(p) => vec![("HALTERE_TEST_RX_LOSS", p)],
         None => vec![],
     };
-    let mut graph = Graph::start_in_env(domain, sensing, &[], &env);
-    let out = tmp(&format!("gyro_{domain}_{}.json", loss.unwrap_or("0")));
+    let lockstep: &[&str] = if reliable {
+        &["-p", "lockstep:=true"]
+    } else {
+        &[]
+    };
+    let sensing = [sensing, lockstep].concat();
+    let mut graph = Graph::start_in_env(domain, &sensing, lockstep, &env);
+    let out = tmp(&format!(
+        "gyro_{domain}_{}_{reliable}_{}.json",
+        loss.unwrap_or("0"),
+        sensing.len()
+    ));
     let status = python(
         90,
-        "gyro_peer.py",
+        if reliable {
+            "reliable_feed.py"
+        } else {
+            "gyro_peer.py"
+        },
         &["feed", out.to_str().unwrap(), "1000", "0.3", "2.0"],
         domain,
     )
@@ -207,16 +223,29 @@ fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>) -> usize {
 }
 
 #[test]
-#[ignore = "a measurement (about 40 s): see the file's doc comment"]
+#[ignore = "a measurement (about 60 s): see the file's doc comment"]
 fn gyro_stroke_cycles_lost_at_10_percent_loss() {
     let deflection: &[&str] = &["-p", "include_deflection:=true"];
     let mut rows = Vec::new();
-    for (label, sensing, domain) in [
-        ("without include_deflection", &[][..], 149),
-        ("with include_deflection", deflection, 149),
+    for (label, sensing, reliable) in [
+        (
+            "best-effort afferents, without include_deflection",
+            &[][..],
+            false,
+        ),
+        (
+            "best-effort afferents, with include_deflection",
+            deflection,
+            false,
+        ),
+        (
+            "reliable afferents (lockstep QoS), with include_deflection",
+            deflection,
+            true,
+        ),
     ] {
-        let clean = gyro_cycles(domain, sensing, None);
-        let lossy = gyro_cycles(domain, sensing, Some(LOSS));
+        let clean = gyro_cycles(149, sensing, None, reliable);
+        let lossy = gyro_cycles(149, sensing, Some(LOSS), reliable);
         rows.push(format!(
             "{label}: {clean} stroke cycles decoded loss-free, {lossy} at 10 % loss: {} lost ({:.0} %)",
             clean.saturating_sub(lossy),
