@@ -75,7 +75,13 @@ use rate_decoding::{calibrate, CalibrationSpec, DecoderKind};
 use serde::{Deserialize, Serialize};
 
 const ABOUT: &str = "rate_decoding: decodes body rates from haltere campaniform afferents \
-(dissertation Ch. 4) and publishes them as a REP-145 sensor_msgs/Imu on /haltere/imu.";
+(dissertation Ch. 4) and publishes them as a REP-145 sensor_msgs/Imu on /haltere/imu, with \
+the decoder's measured error as covariance and /diagnostics.\n\n\
+The decoder defaults to `calibrated` (spikes through an inverse map calibrated on combined \
+rates); `-p decoder:=campaniform` gives the dissertation's printed eqs. (4-6)/(4-7), \
+`midstroke` and `demod` the theta references (with include_deflection:=true on \
+haltere_sensing). `-p mounting_rpy:=[r, p, y]` (rad) rotates the output into the robot's \
+frame. Parameters: docs/ros.md.";
 
 /// Every parameter of the node: those of [`DecodingParams`], plus `lockstep`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
