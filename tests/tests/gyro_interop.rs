@@ -341,6 +341,63 @@ fn a_rate_beyond_full_scale_raises_the_covariance_and_is_reported_saturated() {
     assert!(saturated(last) as usize >= received.len() - 10, "{last}");
 }
 
+/// `mounting_rpy:=[0, 0, π/2]` (the gyro yawed +90° on the robot): every
+/// `/haltere/imu` is the embedded (unrotated) output turned into the
+/// robot's frame, (x, y, z) → (−y, x, z), and its covariance diagonal with it.
+#[test]
+fn the_mounting_rotation_turns_the_output_into_the_robot_frame() {
+    let domain = 94;
+    let mut graph = Graph::start_with(
+        domain,
+        &[],
+        &["-p", "mounting_rpy:=[0.0, 0.0, 1.5707963267948966]"],
+    );
+    let out = tmp("feed_mounting.json");
+    let status = python(
+        90,
+        "gyro_peer.py",
+        &["feed", out.to_str().unwrap(), "1000", "0.3", "0.2"],
+        domain,
+    )
+    .status()
+    .unwrap();
+    assert_clean_exit(&mut graph);
+    assert!(status.success(), "the rclpy peer failed: {status}");
+    let v = read_json(&out);
+    let sent: Vec<(i64, [f64; 3])> = v["sent"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let w = s["w"].as_array().unwrap();
+            (
+                s["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
+            )
+        })
+        .collect();
+    let expected = embedded_gyro_with(DecoderKind::Calibrated, &sent);
+    let received = v["received"].as_array().unwrap();
+    assert!(received.len() >= 95, "{} received", received.len());
+    let f = |r: &Value, k: &str, i: usize| r[k][i].as_f64().unwrap();
+    for r in received {
+        let stamp = r["stamp_ns"].as_i64().unwrap();
+        let e = expected
+            .iter()
+            .find(|e| (stamp - e.stamp_ns).abs() <= 1_000)
+            .unwrap_or_else(|| panic!("stamp {stamp} not in the embedded output"));
+        let want = [-e.w_flu[1], e.w_flu[0], e.w_flu[2]];
+        for (k, want) in want.iter().enumerate() {
+            assert!((f(r, "w", k) - want).abs() < 1e-9, "{stamp} axis {k}: {r}");
+        }
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        assert!(close(f(r, "w_cov", 0), e.cov[4]), "{r}");
+        assert!(close(f(r, "w_cov", 4), e.cov[0]), "{r}");
+        assert!(close(f(r, "w_cov", 8), e.cov[8]), "{r}");
+        assert!(f(r, "w_cov", 1).abs() <= 1e-12 * e.cov[0], "{r}");
+    }
+}
+
 /// A mounting rotation that is not finite stops `rate_decoding` at
 /// start-up with exit code 2, naming the parameter (no DDS traffic).
 #[test]
