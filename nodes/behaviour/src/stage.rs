@@ -64,6 +64,11 @@ impl BehaviourStageParams {
     }
 }
 
+/// Largest position (m, per axis) and speed (m/s, per axis) of an odometry
+/// taken: absurd beyond any arena and any fly (1e300 is an error).
+pub const MAX_POSITION_M: f64 = 1.0e6;
+pub const MAX_SPEED_M_S: f64 = 1.0e3;
+
 /// Why an odometry sample was refused; the stage keeps its state.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("odometry rejected: {0}")]
@@ -142,6 +147,14 @@ impl BehaviourStage {
     pub fn step(&mut self, odom: &Odometry) -> Result<(Twist, NavCommand), OdometryRejected> {
         let pose = Pose::from_odometry(odom)
             .ok_or_else(|| OdometryRejected("a field is not finite".into()))?;
+        let p = &pose.position_ned;
+        if p.amax() > MAX_POSITION_M || pose.velocity_ned.amax() > MAX_SPEED_M_S {
+            return Err(OdometryRejected(format!(
+                "pose.pose.position {:?} m or twist.twist.linear beyond ±{MAX_POSITION_M} m, \
+                 ±{MAX_SPEED_M_S} m/s",
+                [p.x, p.y, p.z]
+            )));
+        }
         self.guard
             .check(odom.header.stamp.as_nanos())
             .map_err(|e| OdometryRejected(format!("header.stamp: {e}")))?;
@@ -247,6 +260,10 @@ mod tests {
             out_a.push(format!("{:?}", a.step(&m).unwrap()));
             out_b.push(format!("{:?}", b.step(&m).unwrap()));
             let mut bad = m.clone();
+            let mut huge = m.clone();
+            huge.header.stamp = Time::from_nanos(k * 1_000_000 + 500_000).unwrap();
+            huge.pose.pose.position.x = 1e300;
+            assert!(b.step(&huge).is_err(), "1e300 m taken");
             for t in [
                 k * 1_000_000,
                 (k - 1) * 1_000_000,

@@ -72,6 +72,11 @@ impl SensingParams {
     }
 }
 
+/// The largest body rate taken, rad/s, per axis: far beyond any fly's (the
+/// decoder's full scale is ±46 rad/s) and the stroke's own angular speed
+/// (A·2π·f ≈ 1.5e3 rad/s); a larger value (1e300) is an error, not a rate.
+pub const MAX_BODY_RATE_RAD_S: f64 = 1.0e4;
+
 /// Why an input Imu was rejected; the stage keeps its state.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ImuRejected {
@@ -161,6 +166,16 @@ impl SensingStage {
     /// do not take over the haltere clock.
     pub fn push(&mut self, imu: &Imu) -> Result<SensingOutput, ImuRejected> {
         check_imu_rates(imu)?;
+        let w = &imu.angular_velocity;
+        if [w.x, w.y, w.z]
+            .iter()
+            .any(|c| c.abs() > MAX_BODY_RATE_RAD_S)
+        {
+            return Err(ImuRejected::Invalid(InvalidMessage::Other(format!(
+                "angular_velocity ({}, {}, {}) rad/s is beyond ±{MAX_BODY_RATE_RAD_S} rad/s",
+                w.x, w.y, w.z
+            ))));
+        }
         let sample = RateSample {
             t_ns: imu.header.stamp.as_nanos(),
             w: imu.angular_velocity.to_body_frd(),
@@ -387,6 +402,10 @@ mod tests {
             out_b.extend(b.push(&m).unwrap().afferents);
             if k % 10 == 5 {
                 // Four strays in a row (one short of confirming), every kind.
+                let mut huge = imu(k * 1_000_000 + 500_000, [0.0, 1e300, 0.0]);
+                assert!(b.push(&huge).is_err(), "1e300 rad/s taken");
+                huge.angular_velocity.y = -2e4;
+                assert!(b.push(&huge).is_err(), "-2e4 rad/s taken");
                 for stray in [
                     k * 1_000_000 + HOUR,
                     k * 1_000_000 + HOUR + 1,
