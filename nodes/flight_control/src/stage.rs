@@ -104,6 +104,9 @@ impl ControlStageParams {
     }
 }
 
+/// Largest odometry position taken, m per axis (1e300 is an error).
+pub const MAX_POSITION_M: f64 = 1.0e6;
+
 /// Why an input was refused; the stage keeps its last good value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InputRejected {
@@ -116,6 +119,8 @@ pub enum InputRejected {
         what: &'static str,
         source: StampRejected,
     },
+    #[error("{0} is beyond ±{1}")]
+    Absurd(&'static str, f64),
     #[error("odometry orientation is not a rotation")]
     BadOrientation,
     #[error("no odometry yet")]
@@ -219,6 +224,11 @@ impl ControlStage {
         let p = &m.pose.pose.position;
         if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
             return Err(InputRejected::NonFinite("pose.position"));
+        }
+        finite("twist.linear", &m.twist.twist.linear)?;
+        finite("twist.angular", &m.twist.twist.angular)?;
+        if [p.x, p.y, p.z].iter().any(|c| c.abs() > MAX_POSITION_M) {
+            return Err(InputRejected::Absurd("pose.position", MAX_POSITION_M));
         }
         let attitude = m
             .pose
@@ -426,6 +436,12 @@ mod tests {
         nan.angular_velocity.x = f64::NAN;
         assert!(b.set_rate(&nan).is_err());
         assert!(b.set_odometry(&odom(0, 0.0)).is_err(), "backwards");
+        let mut huge = odom(2_000_000, 0.2);
+        huge.pose.pose.position.y = 1e300;
+        assert!(b.set_odometry(&huge).is_err(), "1e300 m");
+        let mut inf = odom(2_000_000, 0.2);
+        inf.twist.twist.angular.z = f64::INFINITY;
+        assert!(b.set_odometry(&inf).is_err(), "Inf twist");
         let mut nav = NavCommand {
             active: true,
             ..Default::default()
