@@ -205,6 +205,12 @@ def params(node, out):
     result["set_frame_id"] = set_one("rate_decoding", "frame_id", s("imu_link"))
     result["set_bad_decoder"] = set_one("rate_decoding", "decoder", s("kalman"))
     result["set_decoder_running"] = set_one("rate_decoding", "decoder", s("midstroke"))
+    da = lambda xs: ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=xs)
+    result["set_mounting_bad"] = set_one("rate_decoding", "mounting_rpy", da([0.0, float("nan"), 0.0]))
+    result["set_mounting"] = set_one("rate_decoding", "mounting_rpy", da([0.0, 0.0, 0.5]))
+    req = GetParameters.Request()
+    req.names = ["mounting_rpy"]
+    result["mounting_after"] = list(call(GetParameters, "/rate_decoding/get_parameters", req).values[0].double_array_value)
     result["decoder_after"] = get("rate_decoding", ["frame_id", "decoder"])
     with open(out, "w") as f:
         json.dump(result, f)

@@ -517,6 +517,27 @@ fn rclpy_lists_gets_and_sets_parameters_and_invalid_values_are_refused() {
         v["set_decoder_running"]
     );
     assert_eq!(v["set_frame_id"]["successful"], true);
+    // The mounting rotation can be set while running; a NaN angle is refused
+    // naming it and changes nothing.
+    assert_eq!(
+        v["set_mounting_bad"]["successful"], false,
+        "{}",
+        v["set_mounting_bad"]
+    );
+    assert!(
+        v["set_mounting_bad"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("mounting_rpy"),
+        "{}",
+        v["set_mounting_bad"]
+    );
+    assert_eq!(
+        v["set_mounting"]["successful"], true,
+        "{}",
+        v["set_mounting"]
+    );
+    assert_eq!(v["mounting_after"], serde_json::json!([0.0, 0.0, 0.5]));
     assert_eq!(
         v["decoder_after"],
         serde_json::json!(["imu_link", "calibrated"])
