@@ -65,14 +65,16 @@ pub struct DecodingParams {
     pub haltere: HaltereParams,
     /// The campaniform fields, for the calibration.
     pub campaniform: CampaniformParams,
-    /// Which decoder (see [`DecoderKind`]).
+    /// Which decoder (see [`DecoderKind`]); `calibrated` by default (the
+    /// gyro product), `campaniform` for the dissertation's printed (4-6)/(4-7).
     pub decoder: DecoderKind,
     /// Output the muscle-filtered estimate (§5.3.3) instead of the raw one.
     pub muscle_filter: bool,
     /// `header.frame_id` of the output (REP-145: the sensor frame).
     pub frame_id: String,
-    /// Diagonal of `angular_velocity_covariance`, (rad/s)²; < 0: from the
-    /// calibration.
+    /// Diagonal of `angular_velocity_covariance`, (rad/s)², before the
+    /// mounting rotation; < 0: the decoder's measured error at the decoded
+    /// rate (module docs, "Covariance").
     pub angular_velocity_variance: f64,
     /// Pass on the input Imu's `linear_acceleration` carried by the afferents.
     pub pass_linear_acceleration: bool,
