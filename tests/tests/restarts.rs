@@ -127,11 +127,10 @@ fn events(path: &Path) -> Vec<Value> {
 /// The pid launch gave `node` last (`started` or `respawned` line).
 fn launch_pid(log: &str, node: &str) -> Option<i32> {
     log.lines()
-        .filter(|l| {
+        .rfind(|l| {
             l.starts_with(&format!("[launch] started {node} ("))
                 || l.starts_with(&format!("[launch] respawned {node} ("))
         })
-        .last()
         .and_then(|l| l.split("pid ").nth(1))
         .and_then(|s| s.split_whitespace().next())
         .and_then(|s| s.parse().ok())
