@@ -67,6 +67,8 @@ pub struct SecurityArgs {
 }
 
 #[derive(Subcommand)]
+// The names are `ros2 security`'s (create-keystore, create-enclave, create-permission).
+#[allow(clippy::enum_variant_names)]
 pub enum SecurityCommand {
     /// Create a keystore: the CA, and the governance signed by it
     CreateKeystore(KeystoreArgs),
@@ -83,6 +85,16 @@ pub struct KeystoreArgs {
     /// Restrict the governance to this one DDS domain (default: 0..=232)
     #[arg(long)]
     pub domain_id: Option<u16>,
+    /// rtps_protection_kind of the governance: NONE, SIGN (sros2's) or ENCRYPT
+    #[arg(long, default_value = "SIGN", value_parser = ["NONE", "SIGN", "ENCRYPT"])]
+    pub rtps_protection: String,
+    /// data_protection_kind (the payload, end to end) of every topic: NONE,
+    /// SIGN or ENCRYPT (sros2's). The default NONE still encrypts each whole
+    /// submessage, payload included (metadata_protection_kind ENCRYPT): with
+    /// ENCRYPT, RustDDS 0.15.1 drops every sample above about 1 kB
+    /// (docs/ros.md, "Security (SROS2)")
+    #[arg(long, default_value = "NONE", value_parser = ["NONE", "SIGN", "ENCRYPT"])]
+    pub data_protection: String,
 }
 
 #[derive(Args)]
@@ -113,7 +125,12 @@ pub fn run(a: SecurityArgs) -> CliResult {
     match a.command {
         SecurityCommand::CreateKeystore(k) => {
             check_domain(k.domain_id)?;
-            create_keystore(&k.dir, k.domain_id)?;
+            let gov = Governance {
+                domain_id: k.domain_id,
+                rtps_protection: k.rtps_protection,
+                data_protection: k.data_protection,
+            };
+            create_keystore(&k.dir, &gov)?;
             println!("keystore {}", k.dir.display());
         }
         SecurityCommand::CreateEnclave(e) => {
@@ -349,8 +366,29 @@ fn domains_xml(domain_id: Option<u16>, indent: &str) -> String {
     }
 }
 
-/// The domain governance: sros2's default (`policy/defaults/dds/governance.xml`).
-pub fn governance_xml(domain_id: Option<u16>) -> String {
+/// What the governance says; [`Governance::default`] is sros2's default
+/// but for the data protection (see `--data-protection`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Governance {
+    pub domain_id: Option<u16>,
+    pub rtps_protection: String,
+    pub data_protection: String,
+}
+
+impl Default for Governance {
+    fn default() -> Self {
+        Governance {
+            domain_id: None,
+            rtps_protection: "SIGN".into(),
+            data_protection: "NONE".into(),
+        }
+    }
+}
+
+/// The domain governance: sros2's default (`policy/defaults/dds/governance.xml`)
+/// with the protection kinds of `g`.
+pub fn governance_xml(g: &Governance) -> String {
+    let (rtps_protection, data_protection) = (&g.rtps_protection, &g.data_protection);
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
@@ -360,7 +398,7 @@ pub fn governance_xml(domain_id: Option<u16>) -> String {
       <enable_join_access_control>true</enable_join_access_control>
       <discovery_protection_kind>ENCRYPT</discovery_protection_kind>
       <liveliness_protection_kind>ENCRYPT</liveliness_protection_kind>
-      <rtps_protection_kind>SIGN</rtps_protection_kind>
+      <rtps_protection_kind>{rtps_protection}</rtps_protection_kind>
       <topic_access_rules>
         <topic_rule>
           <topic_expression>*</topic_expression>
@@ -369,19 +407,19 @@ pub fn governance_xml(domain_id: Option<u16>) -> String {
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
           <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
-          <data_protection_kind>ENCRYPT</data_protection_kind>
+          <data_protection_kind>{data_protection}</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
     </domain_rule>
   </domain_access_rules>
 </dds>
 "#,
-        domains_xml(domain_id, "      ")
+        domains_xml(g.domain_id, "      ")
     )
 }
 
 /// Creates the keystore folders, the CA and the signed governance.
-pub fn create_keystore(root: &Path, domain_id: Option<u16>) -> CliResult {
+pub fn create_keystore(root: &Path, governance: &Governance) -> CliResult {
     if root.join("public").join("ca.cert.pem").exists() {
         return Err(CliError::Usage(format!(
             "{} already holds a keystore (public/ca.cert.pem); remove it or pick another folder",
@@ -418,7 +456,7 @@ pub fn create_keystore(root: &Path, domain_id: Option<u16>) -> CliResult {
             &private.join(format!("{role}.key.pem")),
         )?;
     }
-    let gov = governance_xml(domain_id);
+    let gov = governance_xml(governance);
     let enclaves = root.join("enclaves");
     write_file(&enclaves.join("governance.xml"), gov.as_bytes(), false)?;
     write_file(
@@ -948,9 +986,9 @@ mod tests {
     fn keystore_enclave_and_permission_files() {
         let tmp = tempfile::tempdir().unwrap();
         let ks = tmp.path().join("ks");
-        create_keystore(&ks, None).unwrap();
+        create_keystore(&ks, &Governance::default()).unwrap();
         assert!(
-            create_keystore(&ks, None).is_err(),
+            create_keystore(&ks, &Governance::default()).is_err(),
             "a second keystore over the first"
         );
         let dir = create_enclave(&ks, "/demo/talker", None).unwrap();
@@ -979,10 +1017,8 @@ mod tests {
             .next()
             .unwrap()
             .data()
-            .as_utf8()
-            .unwrap()
             .to_string();
-        assert_eq!(cn, "/demo/talker");
+        assert_eq!(cn.unwrap(), "/demo/talker");
 
         let policy = tmp.path().join("policy.xml");
         std::fs::write(&policy, POLICY).unwrap();
