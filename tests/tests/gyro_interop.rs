@@ -43,13 +43,49 @@ fn assert_clean_exit(graph: &mut Graph) {
 /// (the default decoder, `calibrated`).
 #[test]
 fn rclpy_truth_imu_in_haltere_imu_out_equals_the_embedded_pipeline() {
-    feed_and_compare(80, DecoderKind::Calibrated, &[]);
+    let received = feed_and_compare(80, DecoderKind::Calibrated, &[]);
+    // The launched gyro reads the combined constant rate within the
+    // constant-rate targets of docs/chapter4.md (median < 3 % of |ω|).
+    let err = constant_phase_median_errors(&received);
+    eprintln!("calibrated, median error per axis (% of |ω|): {err:.2?}");
+    assert!(err.iter().all(|e| *e < 3.0), "{err:?}");
 }
 
 /// (a) with the dissertation's printed decoder, `decoder:=campaniform`.
 #[test]
 fn printed_decoder_over_the_graph_equals_the_embedded_pipeline() {
-    feed_and_compare(91, DecoderKind::Campaniform, &[]);
+    let received = feed_and_compare(91, DecoderKind::Campaniform, &[]);
+    // The printed (4-7) subtracts |Ω3| twice under combined rates: yaw is
+    // biased low (docs/chapter4.md), which the calibrated decoder removes.
+    let err = constant_phase_median_errors(&received);
+    eprintln!("printed (4-7), median error per axis (% of |ω|): {err:.2?}");
+    assert!(err[2] > 10.0, "{err:?}");
+}
+
+/// The constant truth of `gyro_peer.py feed` (`CONSTANT_FRD` (0.8, −0.5,
+/// 1.2) rad/s), in FLU as on the wire.
+const CONSTANT_FLU: [f64; 3] = [0.8, 0.5, -1.2];
+
+/// Median |ω̂ᵢ − ωᵢ| / |ω| per FLU axis, %, over the outputs stamped
+/// 0.05–0.28 s into the 0.3 s constant phase (past the first cycles and
+/// the decoder's latency, before the Ch. 4 case begins).
+fn constant_phase_median_errors(received: &[(i64, [f64; 3])]) -> [f64; 3] {
+    let t0 = 100_000_000_000; // gyro_peer.py's BASE_SEC: t = 0 of the feed
+    let norm = CONSTANT_FLU.iter().map(|w| w * w).sum::<f64>().sqrt();
+    let settled: Vec<&[f64; 3]> = received
+        .iter()
+        .filter(|(t, _)| (50_000_000..280_000_000).contains(&(t - t0)))
+        .map(|(_, w)| w)
+        .collect();
+    assert!(settled.len() >= 30, "{} settled outputs", settled.len());
+    [0, 1, 2].map(|k| {
+        let mut e: Vec<f64> = settled
+            .iter()
+            .map(|w| (w[k] - CONSTANT_FLU[k]).abs() / norm * 100.0)
+            .collect();
+        e.sort_by(f64::total_cmp);
+        e[e.len() / 2]
+    })
 }
 
 /// (a) with `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` for both nodes and the
@@ -57,7 +93,7 @@ fn printed_decoder_over_the_graph_equals_the_embedded_pipeline() {
 /// finds them and gets the same rates.
 #[test]
 fn the_localhost_discovery_range_talks_to_rclpy() {
-    feed_and_compare(
+    let _ = feed_and_compare(
         88,
         DecoderKind::Calibrated,
         &[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")],
@@ -91,13 +127,13 @@ fn an_unsupported_discovery_range_is_refused_at_start_up() {
 /// pipeline.
 #[test]
 fn midstroke_decoder_over_the_graph_equals_the_embedded_pipeline() {
-    feed_and_compare(84, DecoderKind::Midstroke, &[]);
+    let _ = feed_and_compare(84, DecoderKind::Midstroke, &[]);
 }
 
 /// (a) with `decoder:=demod`.
 #[test]
 fn demod_decoder_over_the_graph_equals_the_embedded_pipeline() {
-    feed_and_compare(85, DecoderKind::Demod, &[]);
+    let _ = feed_and_compare(85, DecoderKind::Demod, &[]);
 }
 
 /// An unknown decoder name fails `rate_decoding` at start-up, naming the
@@ -157,7 +193,11 @@ fn a_theta_decoder_without_theta_in_the_afferents_says_how_to_enable_it() {
 /// Feeds the graph (rate_decoding with `decoder`; haltere_sensing with
 /// `include_deflection` when the decoder reads θ) from rclpy and checks every
 /// output against [`embedded_gyro_with`]; `env` goes to the nodes and to rclpy.
-fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
+fn feed_and_compare(
+    domain: u16,
+    decoder: DecoderKind,
+    env: &[(&str, &str)],
+) -> Vec<(i64, [f64; 3])> {
     let started = Instant::now();
     let arg = format!("decoder:={}", decoder.name());
     let sensing: &[&str] = match decoder.needs_deflection() {
@@ -246,6 +286,16 @@ fn feed_and_compare(domain: u16, decoder: DecoderKind, env: &[(&str, &str)]) {
         first[0] > 0.0 && first[1] > 0.0 && first[2] < 0.0,
         "{first:?}"
     );
+    received
+        .iter()
+        .map(|r| {
+            let w = r["w"].as_array().unwrap();
+            (
+                r["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|k| w[k].as_f64().unwrap()),
+            )
+        })
+        .collect()
 }
 
 /// The received covariance is the embedded one (the measured error model
