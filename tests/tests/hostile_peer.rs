@@ -5,7 +5,7 @@
 //! rclpy peer (`tests/py/hostile_peer.py`). Every node stays up and exits
 //! cleanly on SIGINT; its output for the valid messages is what it is
 //! without the invalid ones; each rejection is counted and logged, the log
-//! lines rate-limited (one per 2 s per node and kind). Domains 62–63.
+//! lines rate-limited (one per 2 s per node and kind). Domains 62–64.
 //!
 //! * `/fly/imu/truth` into haltere_sensing → rate_decoding: every
 //!   `/haltere/imu` sample equals (1e-9) the embedded gyro pipeline's on the
@@ -274,5 +274,118 @@ fn hostile_odometry_into_behaviour_and_control_answers_only_the_valid_ones() {
         wrench.len(),
         report.join(", "),
         started.elapsed().as_secs_f64()
+    );
+}
+
+/// Invalid afferents (our own type: a plain Cyclone DDS peer with IDL types,
+/// `tests/py/hostile_afferents.py`) on both sides' topics into rate_decoding
+/// while the rclpy peer's hostile Imu stream drives haltere_sensing: the
+/// gyro's output is still the embedded pipeline's on the valid Imu samples,
+/// both nodes stay up, and rate_decoding logs its refusals rate-limited.
+#[test]
+fn hostile_afferents_into_rate_decoding_leave_the_gyro_output_as_without_them() {
+    hostile_afferents(64, false);
+}
+
+/// The same with two more kinds: an empty cycle (no steps), and a
+/// valid-looking stray cycle stamped one hour ahead with `stroke_cycle` 4e9
+/// (`settings_hash` 0, "not stated"). Fails today: rate_decoding takes
+/// them, its `CycleAssembler` restarts ("stroke cycles 7..12 missing:
+/// decoder restarted", "stroke cycles 15..3999999999 missing", then "stroke
+/// cycle went from 4000000000 to 206"), and 4–10 of 118 cycles are lost. The
+/// hook it needs is in docs/ros.md ("Time rules of the inputs"). Run with
+/// `cargo test -p haltere_system_tests --test hostile_peer -- --ignored`.
+#[test]
+#[ignore = "rate_decoding takes a stray cycle far ahead and restarts (issue 12 §1; docs/ros.md)"]
+fn a_stray_afferents_cycle_far_ahead_does_not_restart_rate_decoding() {
+    hostile_afferents(64, true);
+}
+
+fn hostile_afferents(domain: u16, stray: bool) {
+    let started = Instant::now();
+    let logs = tmp("afferents");
+    let mut graph = Graph::start_logged(domain, &[], &[], &logs);
+    let cyc_out = tmp("afferents_cyclone.json");
+    let mut cyclone = python(
+        30,
+        "hostile_afferents.py",
+        &[
+            cyc_out.to_str().unwrap(),
+            "8",
+            if stray { "stray" } else { "none" },
+        ],
+        domain,
+    )
+    .stdin(Stdio::null())
+    .spawn()
+    .unwrap();
+    let out = tmp("afferents_gyro.json");
+    run_peer("gyro", &out, domain);
+    assert!(
+        cyclone.wait().unwrap().success(),
+        "the Cyclone DDS peer failed"
+    );
+    let codes = graph.stop();
+    for (name, code) in &codes {
+        assert_eq!(*code, Some(0), "{name} did not exit cleanly");
+    }
+    let v = read_json(&out);
+    let sent: Vec<(i64, [f64; 3])> = v["sent"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            let w = s["w"].as_array().unwrap();
+            (
+                s["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
+            )
+        })
+        .collect();
+    let received = v["received"].as_array().unwrap();
+    let expected = embedded_gyro(&sent);
+    // No cycle lost to a decoder restart: the last one or two may still be
+    // open at the end, one may be lost on the best-effort hop.
+    let log = std::fs::read_to_string(logs.join("rate_decoding.log")).unwrap();
+    assert!(
+        received.len() + 2 >= expected.len() && received.len() <= expected.len(),
+        "received {} of {} cycles:\n{log}",
+        received.len(),
+        expected.len()
+    );
+    assert!(
+        !log.contains("decoder restarted"),
+        "a hostile message restarted the decoder:\n{log}"
+    );
+    for (i, r) in received.iter().enumerate() {
+        let stamp = r["stamp_ns"].as_i64().unwrap();
+        let e = expected
+            .iter()
+            .find(|e| (e.stamp_ns - stamp).abs() <= 1_000)
+            .unwrap_or_else(|| panic!("output {i}: stamp {stamp} not in the clean run's"));
+        for k in 0..3 {
+            let got = r["w"][k].as_f64().unwrap();
+            assert!(
+                (got - e.w_flu[k]).abs() < 1e-9,
+                "output {i} axis {k}: {got} vs the clean run's {}",
+                e.w_flu[k]
+            );
+        }
+    }
+    let bad = read_json(&cyc_out)["sent"].as_u64().unwrap();
+    let lines = log
+        .lines()
+        .filter(|l| (l.contains("[WARN]") || l.contains("[ERROR]")) && l.contains("afferents"))
+        .count();
+    let secs = started.elapsed().as_secs_f64();
+    assert!(lines >= 1, "rate_decoding logged no refusal:\n{log}");
+    assert!(
+        lines as f64 <= secs / 2.0 + 8.0,
+        "{lines} refusal lines in {secs:.1} s: not rate-limited:\n{log}"
+    );
+    eprintln!(
+        "afferents: {bad} invalid afferents sent, {} outputs equal to the clean run's; \
+         rate_decoding: {lines} refusal lines, {secs:.1} s",
+        received.len()
     );
 }
