@@ -48,3 +48,6 @@ rate_decoding:
     pass_linear_acceleration: true   # from the input Imu, as the afferents carry it
     mounting_rpy: [0.0, 0.0, 0.0]    # rad, [roll, pitch, yaw] of the gyro in frame_id (URDF rpy,
                                      # fixed axes x, y, z): rotates rates and covariance
+    reliable_afferents: false        # true: a reliable afferents reader in free-run, so a lost
+                                     # sample is repaired, not its stroke cycle lost (lossy
+                                     # links; docs/ros.md, Packet loss)

@@ -2,13 +2,17 @@
 invalid haltere_msgs/HaltereAfferents (our own type, which rclpy cannot
 send) on /haltere/{right,left}/afferents, for tests/tests/hostile_peer.rs.
 
-argv: OUT.json SECONDS [stray]: without `stray` only the first six kinds. ROS_DOMAIN_ID from the environment. Every 20 ms one
-message on each side, cycling through: num_sensilla 7; stroke_phase of 3
-elements for 100 spike counts; dt NaN; dt 1e300; header.stamp.nanosec 2e9;
-beat_freq_hz 123; and with `stray` also an empty cycle and a cycle stamped one hour ahead with
-stroke_cycle 4e9 (otherwise the gyro's settings: 100 steps of 5e-5 s,
-110 sensilla, 200 Hz, settings_hash 0 = not stated) only with `stray`: a
-valid-looking stray that rate_decoding takes today. Writes the count sent.
+argv: OUT.json SECONDS [stray]. ROS_DOMAIN_ID from the environment. Every
+20 ms one message on each side, cycling through: num_sensilla 7;
+stroke_phase of 3 elements for 100 spike counts; dt NaN; dt 1e300;
+header.stamp.nanosec 2e9; beat_freq_hz 123 (otherwise the gyro's settings:
+100 steps of 5e-5 s, 110 sensilla, 200 Hz, settings_hash 0 = not stated).
+With `stray` also an empty cycle and a valid-looking cycle stamped one hour
+ahead with stroke_cycle 4e9, which only the time rules refuse; those two
+start once the peer has seen haltere_sensing's afferents on both sides,
+since a stray that arrives before any valid message would itself start
+rate_decoding's time base (docs/ros.md, "Time rules of the inputs").
+Writes the count sent.
 """
 
 import json
@@ -23,6 +27,7 @@ from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float64, int32, sequence, uint16, uint32, uint64
 from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
 
@@ -104,26 +109,35 @@ def message(kind, side, k):
 
 def main():
     out, seconds = sys.argv[1], float(sys.argv[2])
-    # 6 and 7 are what rate_decoding takes today (see the test).
-    kinds = 8 if sys.argv[3:] == ["stray"] else 6
+    stray = sys.argv[3:] == ["stray"]
     dp = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0")))
     qos = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10))
     writers = {
         side: DataWriter(dp, Topic(dp, f"rt/haltere/{side}/afferents", HaltereAfferents), qos=qos)
         for side in ("right", "left")
     }
-    sent, k = 0, 0
+    readers = {
+        side: DataReader(dp, Topic(dp, f"rt/haltere/{side}/afferents", HaltereAfferents), qos=qos)
+        for side in ("right", "left")
+    }
+    seen = set()
+    sent, strays, k = 0, 0, 0
     end = time.monotonic() + seconds
     while time.monotonic() < end:
+        for side, r in readers.items():
+            if any(m.settings_hash != 0 for m in r.take(N=100)):
+                seen.add(side)
+        kinds = 8 if stray and len(seen) == 2 else 6
         kind = k % kinds
         for side, w in writers.items():
             w.write(message(kind, side, k))
             sent += 1
+            strays += kind >= 6
         k += 1
         time.sleep(0.02)
     with open(out, "w") as f:
-        json.dump({"sent": sent}, f)
-    print(f"cyclone sent {sent} invalid afferents", flush=True)
+        json.dump({"sent": sent, "strays": strays}, f)
+    print(f"cyclone sent {sent} invalid afferents, {strays} of them empty or stray", flush=True)
 
 
 if __name__ == "__main__":

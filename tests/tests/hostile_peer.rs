@@ -289,23 +289,21 @@ fn hostile_afferents_into_rate_decoding_leave_the_gyro_output_as_without_them() 
 
 /// The same with two more kinds: an empty cycle (no steps), and a
 /// valid-looking stray cycle stamped one hour ahead with `stroke_cycle` 4e9
-/// (`settings_hash` 0, "not stated"). Fails today: rate_decoding takes
-/// them, its `CycleAssembler` restarts ("stroke cycles 7..12 missing:
-/// decoder restarted", "stroke cycles 15..3999999999 missing", then "stroke
-/// cycle went from 4000000000 to 206"), and 4–10 of 118 cycles are lost. The
-/// hook it needs is in docs/ros.md ("Time rules of the inputs"). Run with
-/// `cargo test -p haltere_system_tests --test hostile_peer -- --ignored`.
+/// (`settings_hash` 0, "not stated"). rate_decoding refuses both (the empty
+/// one as invalid, the stray one by its time rules: stamp and stroke cycle
+/// each jump, and a jump is only taken once 5 cycles in a row confirm it), so
+/// its `CycleAssembler` never restarts and no cycle of the valid stream is
+/// lost (domain 67).
 #[test]
-#[ignore = "rate_decoding takes a stray cycle far ahead and restarts (issue 12 §1; docs/ros.md)"]
 fn a_stray_afferents_cycle_far_ahead_does_not_restart_rate_decoding() {
-    hostile_afferents(64, true);
+    hostile_afferents(67, true);
 }
 
 fn hostile_afferents(domain: u16, stray: bool) {
     let started = Instant::now();
-    let logs = tmp("afferents");
+    let logs = tmp(&format!("afferents_{domain}"));
     let mut graph = Graph::start_logged(domain, &[], &[], &logs);
-    let cyc_out = tmp("afferents_cyclone.json");
+    let cyc_out = tmp(&format!("afferents_cyclone_{domain}.json"));
     let mut cyclone = python(
         30,
         "hostile_afferents.py",
@@ -319,7 +317,7 @@ fn hostile_afferents(domain: u16, stray: bool) {
     .stdin(Stdio::null())
     .spawn()
     .unwrap();
-    let out = tmp("afferents_gyro.json");
+    let out = tmp(&format!("afferents_gyro_{domain}.json"));
     run_peer("gyro", &out, domain);
     assert!(
         cyclone.wait().unwrap().success(),
@@ -372,7 +370,20 @@ fn hostile_afferents(domain: u16, stray: bool) {
             );
         }
     }
-    let bad = read_json(&cyc_out)["sent"].as_u64().unwrap();
+    let cyc = read_json(&cyc_out);
+    let bad = cyc["sent"].as_u64().unwrap();
+    if stray {
+        let strays = cyc["strays"].as_u64().unwrap();
+        assert!(
+            strays >= 20,
+            "only {strays} empty or stray cycles were sent"
+        );
+        assert!(
+            log.contains("afferents refused: header.stamp")
+                || log.contains("afferents refused: stroke_cycle"),
+            "no stray refused by the time rules:\n{log}"
+        );
+    }
     let lines = log
         .lines()
         .filter(|l| (l.contains("[WARN]") || l.contains("[ERROR]")) && l.contains("afferents"))

@@ -9,13 +9,16 @@
 //!   loss-free run's `trajectory.csv` and `summary.json` byte for byte.
 //! * Free-run (sensor-data QoS, best-effort readers): the fly still reaches
 //!   the target of a short scenario, for two loss seeds.
-//! * The gyro at 1 kHz rclpy input: stroke cycles lost with best-effort
-//!   afferents, with and without `include_deflection` (`#[ignore]`: a
+//! * The gyro at 1 kHz rclpy input, free-run with `reliable_afferents` and
+//!   `include_deflection` (about 11 fragments per message): at most 2 % of
+//!   the loss-free stroke cycles lost (domains 152-153).
+//! * The gyro: stroke cycles lost with best-effort afferents, with and
+//!   without `include_deflection`, and with reliable ones (`#[ignore]`: a
 //!   measurement, `cargo test -p haltere_system_tests --test packet_loss --
 //!   --ignored --nocapture`).
 //!
 //! The 10 s lockstep benchmark is `scripts/bench_packet_loss.sh`.
-//! Domains 145-149 belong to this file.
+//! Domains 145-149 and 152-153 belong to this file.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -182,31 +185,42 @@ fn free_run_at_10_percent_loss_still_reaches_the_target() {
     }
 }
 
+/// How the gyro's afferents travel in [`gyro_cycles`].
+#[derive(Clone, Copy, PartialEq)]
+enum Afferents {
+    /// Free-run, the default: a best-effort reader.
+    BestEffort,
+    /// Free-run with `reliable_afferents:=true` on rate_decoding.
+    Reliable,
+    /// Both nodes with `lockstep:=true` (the lockstep QoS) and the rclpy
+    /// peer with matching QoS (`tests/py/reliable_feed.py`).
+    Lockstep,
+}
+
 /// `/haltere/imu` samples (one per complete stroke cycle) rclpy receives
 /// from the gyro graph for 2.3 s of 1 kHz rclpy Imu, with `sensing` extra
-/// arguments and the receive loss `loss` in both nodes. `reliable`: both
-/// nodes with `lockstep:=true` (reliable afferents, the lockstep QoS) and
-/// the rclpy peer with matching QoS (`tests/py/reliable_feed.py`).
-fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, reliable: bool) -> usize {
+/// arguments and the receive loss `loss` in both nodes.
+fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferents) -> usize {
     let env: Vec<(&str, &str)> = match loss {
         Some(p) => vec![("HALTERE_TEST_RX_LOSS", p)],
         None => vec![],
     };
-    let lockstep: &[&str] = if reliable {
-        &["-p", "lockstep:=true"]
-    } else {
-        &[]
+    let (sensing_mode, decoding): (&[&str], &[&str]) = match mode {
+        Afferents::BestEffort => (&[], &[]),
+        Afferents::Reliable => (&[], &["-p", "reliable_afferents:=true"]),
+        Afferents::Lockstep => (&["-p", "lockstep:=true"], &["-p", "lockstep:=true"]),
     };
-    let sensing = [sensing, lockstep].concat();
-    let mut graph = Graph::start_in_env(domain, &sensing, lockstep, &env);
+    let sensing = [sensing, sensing_mode].concat();
+    let mut graph = Graph::start_in_env(domain, &sensing, decoding, &env);
     let out = tmp(&format!(
-        "gyro_{domain}_{}_{reliable}_{}.json",
+        "gyro_{domain}_{}_{}_{}.json",
         loss.unwrap_or("0"),
+        mode as u8,
         sensing.len()
     ));
     let status = python(
         90,
-        if reliable {
+        if mode == Afferents::Lockstep {
             "reliable_feed.py"
         } else {
             "gyro_peer.py"
@@ -222,30 +236,52 @@ fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, reliable: bool
     read_json(&out)["received"].as_array().unwrap().len()
 }
 
+/// `reliable_afferents` repairs what the fragments of a deflection-carrying
+/// message lose (best-effort loses about 72 % of the cycles here).
+#[test]
+fn reliable_afferents_keep_the_gyro_cycles_at_10_percent_loss() {
+    let deflection: &[&str] = &["-p", "include_deflection:=true"];
+    let clean = gyro_cycles(152, deflection, None, Afferents::Reliable);
+    let lossy = gyro_cycles(153, deflection, Some(LOSS), Afferents::Reliable);
+    eprintln!(
+        "reliable afferents, include_deflection: {clean} cycles loss-free, {lossy} at 10 % loss"
+    );
+    assert!(clean > 300, "only {clean} cycles loss-free");
+    assert!(
+        lossy as f64 >= 0.98 * clean as f64,
+        "{lossy} of {clean} cycles at 10 % loss: reliable afferents lost more than 2 %"
+    );
+}
+
 #[test]
 #[ignore = "a measurement (about 60 s): see the file's doc comment"]
 fn gyro_stroke_cycles_lost_at_10_percent_loss() {
     let deflection: &[&str] = &["-p", "include_deflection:=true"];
     let mut rows = Vec::new();
-    for (label, sensing, reliable) in [
+    for (label, sensing, mode) in [
         (
             "best-effort afferents, without include_deflection",
             &[][..],
-            false,
+            Afferents::BestEffort,
         ),
         (
             "best-effort afferents, with include_deflection",
             deflection,
-            false,
+            Afferents::BestEffort,
+        ),
+        (
+            "reliable_afferents, with include_deflection",
+            deflection,
+            Afferents::Reliable,
         ),
         (
             "reliable afferents (lockstep QoS), with include_deflection",
             deflection,
-            true,
+            Afferents::Lockstep,
         ),
     ] {
-        let clean = gyro_cycles(149, sensing, None, reliable);
-        let lossy = gyro_cycles(149, sensing, Some(LOSS), reliable);
+        let clean = gyro_cycles(149, sensing, None, mode);
+        let lossy = gyro_cycles(149, sensing, Some(LOSS), mode);
         rows.push(format!(
             "{label}: {clean} stroke cycles decoded loss-free, {lossy} at 10 % loss: {} lost ({:.0} %)",
             clean.saturating_sub(lossy),

@@ -201,7 +201,16 @@ fn children_cpu_s() -> f64 {
 fn graph(scenario: &Path, config: &Path, domain: u16, out: &Path) -> Value {
     let _ = std::fs::remove_dir_all(out);
     let (busy0, ours0, t0) = (machine_busy(), children_cpu_s(), Instant::now());
-    let o = Command::new(haltere())
+    let mut cmd = Command::new(haltere());
+    // SIGTERM when this bench dies (haltere then stops its nodes).
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let o = cmd
         .arg("fly")
         .arg("--scenario")
         .arg(scenario)

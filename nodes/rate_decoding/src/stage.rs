@@ -41,6 +41,7 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use haltere_frames::{BodyFrd, FieldError};
+use haltere_msgs::stamp_guard::{StampGuard, StampRejected};
 use haltere_msgs::validate::check_stamp;
 use haltere_msgs::{
     DiagnosticStatus, HaltereAfferents, HaltereRateCycle, Header, Imu, KeyValue, Time, Vector3,
@@ -216,6 +217,14 @@ pub enum AfferentsRejected {
         got: String,
         expected: String,
     },
+    /// The time rules (`haltere_msgs::stamp_guard`) on `header.stamp` or on
+    /// `stroke_cycle` (as `stroke_cycle` periods) of the message's side.
+    #[error("afferents refused: {field}: {reason}")]
+    Time {
+        /// `header.stamp` or `stroke_cycle`.
+        field: &'static str,
+        reason: StampRejected,
+    },
 }
 
 impl AfferentsRejected {
@@ -225,6 +234,7 @@ impl AfferentsRejected {
         match self {
             Self::Invalid(_) => "invalid",
             Self::NoDeflection(_) => "no_deflection",
+            Self::Time { .. } => "time",
             Self::Mismatch { field, .. } => match *field {
                 "dt" => "mismatch_dt",
                 "num_sensilla" => "mismatch_num_sensilla",
@@ -244,6 +254,8 @@ pub struct Refusals {
     pub mismatch_num_sensilla: u64,
     pub mismatch_beat_freq_hz: u64,
     pub mismatch_settings_hash: u64,
+    /// Stamps or stroke cycles that broke the time rules.
+    pub time: u64,
 }
 
 impl Refusals {
@@ -254,11 +266,12 @@ impl Refusals {
             "mismatch_dt" => &mut self.mismatch_dt,
             "mismatch_num_sensilla" => &mut self.mismatch_num_sensilla,
             "mismatch_beat_freq_hz" => &mut self.mismatch_beat_freq_hz,
+            "time" => &mut self.time,
             _ => &mut self.mismatch_settings_hash,
         } += 1;
     }
     /// Every counter with its key.
-    pub fn by_reason(&self) -> [(&'static str, u64); 6] {
+    pub fn by_reason(&self) -> [(&'static str, u64); 7] {
         [
             ("invalid", self.invalid),
             ("no_deflection", self.no_deflection),
@@ -266,6 +279,7 @@ impl Refusals {
             ("mismatch_num_sensilla", self.mismatch_num_sensilla),
             ("mismatch_beat_freq_hz", self.mismatch_beat_freq_hz),
             ("mismatch_settings_hash", self.mismatch_settings_hash),
+            ("time", self.time),
         ]
     }
     pub fn total(&self) -> u64 {
@@ -420,6 +434,11 @@ pub struct DecodingStage {
     saturated: u64,
     decoder: Box<dyn RateDecoder>,
     assembler: CycleAssembler,
+    /// The time rules per side `[right, left]`: on `header.stamp`, and on
+    /// `stroke_cycle` counted in stroke periods (a stray cycle far ahead
+    /// must not restart the assembler; see [`Self::push`]).
+    stamps: [StampGuard; 2],
+    cycles: [StampGuard; 2],
     /// State at the end of the last step decoded, `[right, left]`.
     last_end: [Option<HaltereState>; 2],
     /// Afferent pairs decoded and Imu samples emitted since the start.
@@ -445,6 +464,8 @@ impl DecodingStage {
             decoder,
             cal,
             assembler: CycleAssembler::default(),
+            stamps: Default::default(),
+            cycles: Default::default(),
             last_end: [None; 2],
             inputs: 0,
             outputs: 0,
@@ -547,6 +568,10 @@ impl DecodingStage {
     pub fn reset(&mut self) {
         self.restart_decoder();
         self.assembler.clear();
+        self.stamps
+            .iter_mut()
+            .chain(&mut self.cycles)
+            .for_each(StampGuard::reset);
     }
 
     fn restart_decoder(&mut self) {
@@ -559,7 +584,9 @@ impl DecodingStage {
     /// Adds one side's message. A rejected message leaves the stage as it
     /// was, but for its refusal counter.
     pub fn push(&mut self, m: HaltereAfferents) -> Result<DecodingOutput, AfferentsRejected> {
-        self.accept(&m).inspect_err(|e| self.refusals.count(e))?;
+        self.accept(&m)
+            .and_then(|()| self.check_time(&m))
+            .inspect_err(|e| self.refusals.count(e))?;
         let mut out = DecodingOutput::default();
         if let Assembled::Complete { sides, restart } = self.assembler.push(m, &mut out.notes) {
             if restart {
@@ -573,9 +600,55 @@ impl DecodingStage {
         Ok(out)
     }
 
+    /// The time rules of `m`'s side (`haltere_msgs::stamp_guard`, reset gap
+    /// 1 s, 5 confirming messages) on its stamp and on its stroke cycle
+    /// (`stroke_cycle · T` ns, T the stroke period): a repeat or a step back
+    /// is refused, a jump beyond the gap only taken when confirmed; both
+    /// guards move only when both accept. A confirmed jump back (a restarted
+    /// `haltere_sensing`) reaches the assembler, which restarts the decoder,
+    /// as a cycle going backwards did before; a `/clock` jump back
+    /// ([`Self::reset`]) forgets both bases at once.
+    fn check_time(&mut self, m: &HaltereAfferents) -> Result<(), AfferentsRejected> {
+        let Ok(side) = m.side().map(side_index) else {
+            return Ok(()); // refused by accept()
+        };
+        let period_ns = (self.params.haltere.period() * 1e9).round() as i64;
+        let cycle_ns = i64::from(m.stroke_cycle).saturating_mul(period_ns);
+        let stamp_ns = m.header.stamp.as_nanos();
+        let (stamps, cycles) = (&mut self.stamps[side], &mut self.cycles[side]);
+        let verdicts = [
+            (stamps.peek(stamp_ns), "header.stamp"),
+            (cycles.peek(cycle_ns), "stroke_cycle"),
+        ];
+        let guards = [(stamps, stamp_ns), (cycles, cycle_ns)];
+        if verdicts.iter().all(|(v, _)| v.is_ok()) {
+            for (g, t) in guards {
+                let _ = g.check(t);
+            }
+            return Ok(());
+        }
+        // An unconfirmed jump counts towards its confirmation even when the
+        // other rule refuses the message too.
+        for ((v, _), (g, t)) in verdicts.iter().zip(guards) {
+            if matches!(v, Err(StampRejected::Unconfirmed { .. })) {
+                let _ = g.check(t);
+            }
+        }
+        let (reason, field) = verdicts
+            .into_iter()
+            .find_map(|(v, f)| v.err().map(|e| (e, f)))
+            .expect("one refused");
+        Err(AfferentsRejected::Time { field, reason })
+    }
+
     /// Whether `m` can be decoded with this calibration.
     fn accept(&self, m: &HaltereAfferents) -> Result<(), AfferentsRejected> {
         check_afferents(m).map_err(AfferentsRejected::Invalid)?;
+        if m.is_empty() {
+            return Err(AfferentsRejected::Invalid(
+                "no steps: an afferents message carries one stroke cycle".into(),
+            ));
+        }
         self.check_settings(m)?;
         if self.params.decoder.needs_deflection() && !m.has_deflection() {
             return Err(AfferentsRejected::NoDeflection(self.params.decoder.name()));
@@ -820,8 +893,10 @@ impl DiagnosticsWindow {
             false => 0.0,
         };
         let d = |a: u64, b: u64| a - b;
-        let settings_refused =
-            d(c.refusals.total(), p.refusals.total()) - d(c.refusals.invalid, p.refusals.invalid);
+        // Malformed and out-of-time afferents are a WARN, not a settings ERROR.
+        let malformed =
+            d(c.refusals.invalid, p.refusals.invalid) + d(c.refusals.time, p.refusals.time);
+        let settings_refused = d(c.refusals.total(), p.refusals.total()) - malformed;
         let dropped = d(c.assembly.dropped, p.assembly.dropped)
             + d(c.assembly.missing, p.assembly.missing)
             + d(c.assembly.late, p.assembly.late);
@@ -840,7 +915,7 @@ impl DiagnosticsWindow {
             )
         } else if new_inputs == 0 {
             (DiagnosticStatus::WARN, "no afferents".to_owned())
-        } else if dropped > 0 || c.refusals.invalid > p.refusals.invalid {
+        } else if dropped > 0 || malformed > 0 {
             (
                 DiagnosticStatus::WARN,
                 format!("{dropped} stroke cycles dropped, missing or late"),

@@ -257,3 +257,89 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
     let outputs: f64 = value(&status, "output_rate_hz").parse().unwrap();
     assert_eq!(outputs, stage.outputs() as f64);
 }
+
+/// The time rules (issue 12 §1): strays stamped an hour ahead with a stroke
+/// cycle of 4e9, empty messages and repeats, interleaved with a clean
+/// stream, are refused and counted, and the clean stream decodes bit for bit
+/// as without them; a real jump of 10 s is taken once 5 consecutive
+/// messages of a side confirm it, and decoding resumes on the new base.
+#[test]
+fn strays_empties_and_repeats_are_refused_and_a_confirmed_jump_is_taken() {
+    let haltere = HaltereParams::default();
+    let campaniform = CampaniformParams::default();
+    let kind = DecoderKind::Campaniform;
+    let cal = calibrate(kind, &haltere, &campaniform, &CalibrationSpec::default()).unwrap();
+    let params = DecodingParams {
+        haltere,
+        campaniform,
+        decoder: kind,
+        ..Default::default()
+    };
+    let mut sensing = SensingStage::new(SensingParams {
+        haltere,
+        campaniform,
+        ..Default::default()
+    })
+    .unwrap();
+    let good: Vec<_> = samples()
+        .into_iter()
+        .flat_map(|(t_ns, w)| sensing.push(&imu(t_ns, w)).unwrap().afferents)
+        .flatten()
+        .collect();
+    assert!(good.len() > 100, "{}", good.len());
+    let mut clean = DecodingStage::new(params.clone(), cal).unwrap();
+    let mut hostile = DecodingStage::new(params, cal).unwrap();
+    let mut window = DiagnosticsWindow::default();
+    window.status(&hostile, 0.0);
+    let hour_ns = 3_600_000_000_000;
+    let mut refused = 0;
+    for (k, m) in good.iter().enumerate() {
+        let expected = clean.push(m.clone()).unwrap();
+        assert_eq!(hostile.push(m.clone()).unwrap(), expected, "message {k}");
+        if k < 4 {
+            continue;
+        }
+        let mut stray = m.clone();
+        stray.stroke_cycle = 4_000_000_000;
+        stray.header.stamp = Time::from_nanos(m.header.stamp.as_nanos() + hour_ns).unwrap();
+        let mut empty = m.clone();
+        empty.spike_counts.clear();
+        empty.stroke_phase.clear();
+        for bad in [stray, empty, m.clone()] {
+            assert!(hostile.push(bad).is_err(), "message {k}");
+            refused += 1;
+        }
+    }
+    let r = *hostile.refusals();
+    assert_eq!(r.total(), refused);
+    assert!(r.time > 0 && r.invalid > 0, "{r:?}");
+    assert_eq!(hostile.assembly(), clean.assembly(), "no restart, no drop");
+    // Refused in time or as malformed: a WARN, not the settings ERROR.
+    let status = window.status(&hostile, 1.0);
+    assert_eq!(status.level, DiagnosticStatus::WARN, "{status:?}");
+    let time = status.values.iter().find(|v| v.key == "refused_time");
+    assert_eq!(time.map(|v| v.value.clone()), Some(r.time.to_string()));
+
+    // The same stream 10 s later (stamps and stroke cycles): refused until
+    // 5 consecutive messages of a side confirm the jump, then decoded.
+    let period_cycles = (10.0 / haltere.period()).round() as u32;
+    let mut outputs_after = 0;
+    let mut refused_jump = 0;
+    for m in &good {
+        let mut j = m.clone();
+        j.stroke_cycle += period_cycles;
+        j.header.stamp = Time::from_nanos(m.header.stamp.as_nanos() + 10_000_000_000).unwrap();
+        match hostile.push(j) {
+            Ok(o) => outputs_after += o.cycles.len(),
+            Err(e) => {
+                assert_eq!(e.reason(), "time", "{e}");
+                refused_jump += 1;
+            }
+        }
+    }
+    assert_eq!(refused_jump, 2 * 4, "the first 4 messages of each side");
+    assert!(
+        outputs_after + 8 >= clean.outputs() as usize,
+        "{outputs_after}"
+    );
+}

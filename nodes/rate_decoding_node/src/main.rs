@@ -3,7 +3,7 @@
 //!
 //! | direction | topic | type | QoS (free-run; `lockstep`: the lockstep profile) |
 //! |---|---|---|---|
-//! | in | `/haltere/right/afferents`, `/haltere/left/afferents` | `haltere_msgs/msg/HaltereAfferents` | best-effort, keep-last 100 |
+//! | in | `/haltere/right/afferents`, `/haltere/left/afferents` | `haltere_msgs/msg/HaltereAfferents` | best-effort, keep-last 100 (`reliable_afferents`: reliable) |
 //! | out | `/haltere/imu` | `sensor_msgs/msg/Imu`, one per stroke cycle | reliable, keep-last 100 |
 //! | out | `/haltere/rate_cycle` | `haltere_msgs/msg/HaltereRateCycle`, with each `/haltere/imu` | reliable, keep-last 100 |
 //! | out | `/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray`, about 1 Hz | reliable, keep-last 10 |
@@ -81,9 +81,10 @@ The decoder defaults to `calibrated` (spikes through an inverse map calibrated o
 rates); `-p decoder:=campaniform` gives the dissertation's printed eqs. (4-6)/(4-7), \
 `midstroke` and `demod` the theta references (with include_deflection:=true on \
 haltere_sensing). `-p mounting_rpy:=[r, p, y]` (rad) rotates the output into the robot's \
-frame. Parameters: docs/ros.md.";
+frame; `-p reliable_afferents:=true` repairs lost afferents on a lossy link. Parameters: docs/ros.md.";
 
-/// Every parameter of the node: those of [`DecodingParams`], plus `lockstep`.
+/// Every parameter of the node: those of [`DecodingParams`], plus
+/// `reliable_afferents` and `lockstep`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DecodingNodeParams {
@@ -116,6 +117,12 @@ pub struct DecodingNodeParams {
     /// output rates and covariance are rotated by it. Finite; `[0, 0, 0]`:
     /// the identity.
     pub mounting_rpy: [f64; 3],
+    /// Subscribe to the afferents reliably in free-run: a lost sample (or
+    /// fragment) is repaired instead of losing its stroke cycle; costs a
+    /// repair round trip per loss and the ACKNACK traffic. Matches
+    /// `haltere_sensing` (whose afferents writer is reliable) but not a
+    /// best-effort publisher. Lockstep is reliable anyway. Read-only.
+    pub reliable_afferents: bool,
     /// Lockstep with the plant: lockstep QoS on the loop topics and progress
     /// on `/lockstep/rate_decoding` (`docs/lockstep.md`). Read-only.
     pub lockstep: bool,
@@ -133,6 +140,7 @@ impl Default for DecodingNodeParams {
             angular_velocity_variance: p.angular_velocity_variance,
             pass_linear_acceleration: p.pass_linear_acceleration,
             mounting_rpy: p.mounting_rpy,
+            reliable_afferents: false,
             lockstep: false,
         }
     }
@@ -166,6 +174,7 @@ impl NodeParams for DecodingNodeParams {
             || name == "decoder"
             || name == "pass_linear_acceleration"
             || name == "lockstep"
+            || name == "reliable_afferents"
     }
 }
 
@@ -209,7 +218,10 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
         }
     ));
 
-    let in_qos = qos::loop_subscription(lockstep);
+    let in_qos = match (lockstep, params.reliable_afferents) {
+        (false, true) => qos::reliable_sensor_subscription(),
+        _ => qos::loop_subscription(lockstep),
+    };
     let out_qos = qos::loop_publisher(lockstep);
     let (sub_right, right_topic) =
         ros.subscription::<HaltereAfferents>("/haltere/right/afferents", &in_qos)?;
@@ -240,6 +252,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut right = Box::pin(sub_right.async_stream());
     let mut left = Box::pin(sub_left.async_stream());
     let mut reject_log = RateLimited::new(Duration::from_secs(2));
+    let mut time_log = RateLimited::new(Duration::from_secs(2));
     let mut note_log = RateLimited::new(Duration::from_secs(2));
     let mut deflection_log = RateLimited::new(Duration::from_secs(5));
     let mut mismatch_log = RateLimited::new(Duration::from_secs(5));
@@ -331,6 +344,14 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             Err(e @ AfferentsRejected::Mismatch { .. }) => {
                 if let Some(n) = mismatch_log.allow() {
                     ros.log.error(format!("{e} ({n} more suppressed)"));
+                }
+                continue;
+            }
+            Err(e @ AfferentsRejected::Time { .. }) => {
+                if let Some(n) = time_log.allow() {
+                    ros.log.warn(format!(
+                        "{e} ({n} more suppressed); keeping the last good state"
+                    ));
                 }
                 continue;
             }

@@ -13,6 +13,7 @@
 //! |---|---|---|---|---|
 //! | [`sensor_publisher`] | reliable (full window: wait 20 ms) | volatile | keep-last 100 | rclpy default *and* sensor-data subscribers |
 //! | [`sensor_subscription`] | best-effort | volatile | keep-last 100 | rclpy default *and* sensor-data publishers |
+//! | [`reliable_sensor_subscription`] | reliable | volatile | keep-last 100 | reliable publishers only ([`sensor_publisher`], rclpy default): a lost sample is repaired |
 //! | [`command_publisher`] | reliable (wait 100 ms) | volatile | keep-last 10 | rclpy default subscribers |
 //! | [`command_subscription`] | reliable | volatile | keep-last 10 | rclpy default publishers (not best-effort ones) |
 //! | [`clock_subscription`] | best-effort | volatile | keep-last 1 | any `/clock` publisher (rclpy's time source is best-effort depth 1) |
@@ -75,6 +76,16 @@ pub fn sensor_subscription() -> QosProfile {
         .history(History::KeepLast {
             depth: SENSOR_SUBSCRIPTION_DEPTH,
         })
+}
+
+/// Reliable, volatile, keep-last 100: a sensor stream whose losses the
+/// reader wants repaired (`rate_decoding`'s `reliable_afferents`). Matches
+/// [`sensor_publisher`], whose full window waits 20 ms and then drops, so a
+/// slow reader still cannot stall the producer for long.
+pub fn reliable_sensor_subscription() -> QosProfile {
+    sensor_subscription().reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(Duration::from_millis(20)),
+    })
 }
 
 /// Reliable, volatile, keep-last 10, waiting up to 100 ms on a full window.
