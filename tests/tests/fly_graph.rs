@@ -264,6 +264,84 @@ fn a_silent_peer_ends_the_graph_run_with_the_plants_error() {
     }
 }
 
+/// A node killed (SIGKILL) mid-flight ends `haltere fly --graph` with an
+/// error naming it and keeps what had arrived: `graph/partial_trajectory.csv`,
+/// whose rows are the embedded run's first rows, within 1e-9 (all but the
+/// last 10, whose haltere cycles may still have been in flight), and no
+/// node is left behind.
+#[test]
+fn a_node_killed_mid_flight_ends_the_graph_run_and_keeps_the_samples_received() {
+    let dir = tmp("killed");
+    let (emb, graph) = (dir.join("embedded"), dir.join("graph"));
+    let common = ["fly", "--seed", "2", "--duration", "4"];
+    let o = haltere(&[&common[..], &["--out", emb.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "embedded run failed:\n{}", text(&o));
+    let stderr = dir.join("graph_stderr.txt");
+    let mut run = Command::new(haltere_with_fly_nodes())
+        .args(common)
+        .args(["--graph", "--domain-id", "188", "--out"])
+        .arg(&graph)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .unwrap();
+    let log = graph.join("graph/nodes.log");
+    let flying = (0..400).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        std::fs::read_to_string(&log).is_ok_and(|l| l.contains("lockstep: first wrench"))
+    });
+    assert!(flying, "the graph did not start flying");
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    let params = graph.join("graph/fly.params.yaml").canonicalize().unwrap();
+    let behaviour = processes_with_arg(params.to_str().unwrap())
+        .into_iter()
+        .find(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| c.split(|b| *b == 0).any(|a| a == b"__node:=behaviour"))
+        })
+        .expect("the behaviour node's process");
+    let killed = Command::new("kill")
+        .args(["-9", &behaviour.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = run.wait().unwrap();
+    let t = std::fs::read_to_string(&stderr).unwrap();
+    assert_eq!(status.code(), Some(1), "{t}");
+    for needle in [
+        "node behaviour exited with signal 9",
+        "partial_trajectory.csv",
+    ] {
+        assert!(t.contains(needle), "no {needle:?} in:\n{t}");
+    }
+    assert!(processes_with_arg(params.to_str().unwrap()).is_empty());
+    assert!(!graph.join("trajectory.csv").exists());
+    let read = |p: &Path| std::fs::read_to_string(p).unwrap();
+    let (full, part) = (
+        read(&emb.join("trajectory.csv")),
+        read(&graph.join("graph/partial_trajectory.csv")),
+    );
+    let (full, part): (Vec<&str>, Vec<&str>) = (full.lines().collect(), part.lines().collect());
+    assert!(
+        part.len() > 50 && part.len() < full.len(),
+        "{} rows kept of {}",
+        part.len(),
+        full.len()
+    );
+    assert_eq!(part[0], full[0], "header");
+    for i in 1..part.len() - 10 {
+        for (x, y) in full[i].split(',').zip(part[i].split(',')) {
+            close(x, y).unwrap_or_else(|e| panic!("row {i}: {e}"));
+        }
+    }
+    eprintln!(
+        "behaviour killed: exit 1, {} of {} rows kept",
+        part.len() - 1,
+        full.len() - 1
+    );
+}
+
 /// The lockstep QoS gives a reader that joins late the steps it missed (how
 /// the collector of `haltere fly --graph` gets step 0 whenever it matches):
 /// the plant alone in lockstep publishes step 0 and waits for its wrench; an

@@ -258,7 +258,7 @@ pub fn write_flight(
     Ok(())
 }
 
-fn write_csv(path: &Path, f: &Flight) -> anyhow::Result<()> {
+pub(crate) fn write_csv(path: &Path, f: &Flight) -> anyhow::Result<()> {
     let mut w = csv_writer(path)?;
     w.write_record([
         "t_s",

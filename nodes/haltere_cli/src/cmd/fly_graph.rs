@@ -190,6 +190,8 @@ pub struct GraphFiles {
     pub params: PathBuf,
     pub log: PathBuf,
     pub timing: PathBuf,
+    /// The samples received of a flight that failed.
+    pub partial: PathBuf,
 }
 
 impl GraphFiles {
@@ -213,7 +215,10 @@ impl GraphFiles {
             params: dir.join("fly.params.yaml"),
             log: dir.join("nodes.log"),
             timing: dir.join("timing.json"),
+            partial: dir.join("partial_trajectory.csv"),
         };
+        // A partial trajectory of an earlier failed run in this folder.
+        let _ = std::fs::remove_file(&files.partial);
         scenario
             .save_yaml(&files.scenario)
             .with_context(|| format!("writing {}", files.scenario.display()))?;
@@ -519,13 +524,36 @@ pub fn fly(
         period_ns,
     ));
     rt.shutdown_timeout(Duration::from_millis(200));
-    let collected = collected?;
+    let (collected, failure) = collected?;
     let wall = t0.elapsed().as_secs_f64();
     let timing = Timing::of(&collected, t0, wall);
     crate::output::write_json(&files.timing, &timing)?;
-    Ok((
-        collected.into_flight(scenario, cfg, period_ns, record_every, halteres),
-        wall,
+    let flight = collected.into_flight(scenario, cfg, period_ns, record_every, halteres);
+    match failure {
+        None => Ok((flight, wall)),
+        Some(e) => {
+            let kept = keep_partial(&files.partial, &flight)?;
+            Err(CliError::Failed(e.context(format!(
+                "haltere fly --graph (logs: {}){kept}",
+                files.log.display()
+            ))))
+        }
+    }
+}
+
+/// A flight that failed keeps what the collector had: the steps received,
+/// as `trajectory.csv` rows, in `path` (no summary: the flight did not end).
+/// Returns the sentence for the error.
+fn keep_partial(path: &Path, flight: &Flight) -> anyhow::Result<String> {
+    let Some(last) = flight.samples.last() else {
+        return Ok(String::new());
+    };
+    super::fly::write_csv(path, flight)?;
+    Ok(format!(
+        "; the {} samples received (to t = {:.3} s) are in {}",
+        flight.samples.len(),
+        last.t,
+        path.display()
     ))
 }
 
@@ -586,7 +614,7 @@ async fn run_graph(
     files: &GraphFiles,
     duration_s: f64,
     period_ns: i64,
-) -> CliResult<Collected> {
+) -> CliResult<(Collected, Option<anyhow::Error>)> {
     // Under ROS_SECURITY_ENABLE=true each process has its own SROS2 enclave,
     // /haltere/<node name> (launch_configs/security/haltere_policy.xml).
     let ctx =
@@ -742,10 +770,7 @@ async fn run_graph(
     drop(inputs);
     node.stop_spinner();
     match failure {
-        Some(e) => Err(CliError::Failed(e.context(format!(
-            "haltere fly --graph (logs: {})",
-            log_path.display()
-        )))),
+        Some(e) => Ok((got, Some(e))),
         None => {
             if got.undecodable > 0 {
                 eprintln!(
@@ -756,7 +781,7 @@ async fn run_graph(
                         .unwrap_or("a /fly/state without the plant's keys")
                 );
             }
-            Ok(got)
+            Ok((got, None))
         }
     }
 }
