@@ -16,6 +16,7 @@
 
 use haltere_frames::FieldError;
 use haltere_msgs::stamp_guard::StampGuard;
+use haltere_msgs::validate::check_stamp;
 use haltere_msgs::{Header, NavCommand, Odometry, Twist, Vector3};
 use nalgebra::Vector3 as V3;
 use serde::{Deserialize, Serialize};
@@ -155,6 +156,7 @@ impl BehaviourStage {
                 [p.x, p.y, p.z]
             )));
         }
+        check_stamp(&odom.header.stamp).map_err(|e| OdometryRejected(e.to_string()))?;
         self.guard
             .check(odom.header.stamp.as_nanos())
             .map_err(|e| OdometryRejected(format!("header.stamp: {e}")))?;

@@ -107,6 +107,10 @@ impl ControlStageParams {
 /// Largest odometry position taken, m per axis (1e300 is an error).
 pub const MAX_POSITION_M: f64 = 1.0e6;
 
+/// Largest body rate taken from the rate Imu, rad/s per axis (as
+/// `haltere_sensing::stage::MAX_BODY_RATE_RAD_S`; 1e300 is an error).
+pub const MAX_RATE_RAD_S: f64 = 1.0e4;
+
 /// Why an input was refused; the stage keeps its last good value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum InputRejected {
@@ -119,6 +123,8 @@ pub enum InputRejected {
         what: &'static str,
         source: StampRejected,
     },
+    #[error("{0} header.stamp has nanosec = {1}, which is not below 10^9")]
+    BadStamp(&'static str, u32),
     #[error("{0} is beyond ±{1}")]
     Absurd(&'static str, f64),
     #[error("odometry orientation is not a rotation")]
@@ -162,10 +168,14 @@ pub struct ControlStage {
     nav_guard: StampGuard,
 }
 
-/// `guard.check(t_ns)` as an [`InputRejected`] of input `what`.
-fn check_stamp(guard: &mut StampGuard, what: &'static str, t_ns: i64) -> Result<(), InputRejected> {
+/// `guard.check(t)` as an [`InputRejected`] of input `what` (and
+/// `t.nanosec` below 10⁹).
+fn check_stamp(guard: &mut StampGuard, what: &'static str, t: &Time) -> Result<(), InputRejected> {
+    if t.nanosec >= 1_000_000_000 {
+        return Err(InputRejected::BadStamp(what, t.nanosec));
+    }
     guard
-        .check(t_ns)
+        .check(t.as_nanos())
         .map(|_| ())
         .map_err(|source| InputRejected::Stamp { what, source })
 }
@@ -237,7 +247,7 @@ impl ControlStage {
             .to_attitude_frd_ned()
             .ok_or(InputRejected::BadOrientation)?;
         let t_ns = m.header.stamp.as_nanos();
-        check_stamp(&mut self.odom_guard, "odometry", t_ns)?;
+        check_stamp(&mut self.odom_guard, "odometry", &m.header.stamp)?;
         if self.controller.is_none() {
             // The fly's heading is the controller's first heading command.
             let (_, _, yaw) = attitude.euler_angles();
@@ -253,7 +263,11 @@ impl ControlStage {
         if !(m.sigma_obs.is_finite() && m.target_range.is_finite()) {
             return Err(InputRejected::NonFinite("sigma_obs or target_range"));
         }
-        check_stamp(&mut self.nav_guard, "NavCommand", m.header.stamp.as_nanos())?;
+        // "A unit vector or zero" (the controller normalises it).
+        if m.direction.x.hypot(m.direction.y).hypot(m.direction.z) > 1.0 + 1e-6 {
+            return Err(InputRejected::Absurd("direction (norm)", 1.0));
+        }
+        check_stamp(&mut self.nav_guard, "NavCommand", &m.header.stamp)?;
         self.nav = Some(m.clone());
         Ok(())
     }
@@ -268,8 +282,12 @@ impl ControlStage {
 
     pub fn set_rate(&mut self, m: &Imu) -> Result<(), InputRejected> {
         finite("angular_velocity", &m.angular_velocity)?;
+        let w = &m.angular_velocity;
+        if [w.x, w.y, w.z].iter().any(|c| c.abs() > MAX_RATE_RAD_S) {
+            return Err(InputRejected::Absurd("angular_velocity", MAX_RATE_RAD_S));
+        }
         let t_ns = m.header.stamp.as_nanos();
-        check_stamp(&mut self.rate_guard, "rate", t_ns)?;
+        check_stamp(&mut self.rate_guard, "rate", &m.header.stamp)?;
         self.rate = Some((m.angular_velocity.to_body_frd(), t_ns));
         Ok(())
     }

@@ -983,8 +983,14 @@ pub fn check_afferents(m: &HaltereAfferents) -> Result<(), String> {
     m.validate().map_err(|e| e.to_string())?;
     check_stamp(&m.header.stamp).map_err(|e| e.to_string())?;
     check_stamp(&m.input_stamp).map_err(|e| format!("input_stamp: {e}"))?;
-    if !m.stroke_phase.iter().all(|p| p.is_finite()) {
-        return Err("stroke_phase is not finite".into());
+    // `[0, 2π)` as documented, 2π itself taken (`rem_euclid` may round to
+    // it); NaN fails too.
+    if !m
+        .stroke_phase
+        .iter()
+        .all(|p| (0.0..=std::f64::consts::TAU).contains(p))
+    {
+        return Err("stroke_phase is not finite or outside [0, 2π)".into());
     }
     if !m.theta.iter().chain(&m.theta_dot).all(|x| x.is_finite()) {
         return Err("theta or theta_dot is not finite".into());
