@@ -162,6 +162,17 @@ impl Graph {
         Self::spawn(domain, sensing, decoding, Some(log_dir), &[])
     }
 
+    /// [`Self::start_logged`] with extra environment variables.
+    pub fn start_logged_in_env(
+        domain: u16,
+        sensing: &[&str],
+        decoding: &[&str],
+        log_dir: &Path,
+        env: &[(&str, &str)],
+    ) -> Graph {
+        Self::spawn(domain, sensing, decoding, Some(log_dir), env)
+    }
+
     fn spawn(
         domain: u16,
         sensing: &[&str],

@@ -10,15 +10,16 @@
 //! * Free-run (sensor-data QoS, best-effort readers): the fly still reaches
 //!   the target of a short scenario, for two loss seeds.
 //! * The gyro at 1 kHz rclpy input, free-run with `reliable_afferents` and
-//!   `include_deflection` (about 11 fragments per message): at most 2 % of
-//!   the loss-free stroke cycles lost (domains 152-153).
+//!   `include_deflection` (about 11 fragments per message): rate_decoding
+//!   decodes at least 98 % of the stroke cycles haltere_sensing publishes
+//!   (domain 153).
 //! * The gyro: stroke cycles lost with best-effort afferents, with and
 //!   without `include_deflection`, and with reliable ones (`#[ignore]`: a
 //!   measurement, `cargo test -p haltere_system_tests --test packet_loss --
 //!   --ignored --nocapture`).
 //!
 //! The 10 s lockstep benchmark is `scripts/bench_packet_loss.sh`.
-//! Domains 145-149 and 152-153 belong to this file.
+//! Domains 145-149 and 153 belong to this file.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -197,10 +198,30 @@ enum Afferents {
     Lockstep,
 }
 
-/// `/haltere/imu` samples (one per complete stroke cycle) rclpy receives
-/// from the gyro graph for 2.3 s of 1 kHz rclpy Imu, with `sensing` extra
-/// arguments and the receive loss `loss` in both nodes.
-fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferents) -> usize {
+/// Stroke cycles of one gyro run: published by haltere_sensing, decoded
+/// (one `/haltere/imu` each) by rate_decoding, received by rclpy.
+#[derive(Debug, Clone, Copy)]
+struct Cycles {
+    published: usize,
+    decoded: usize,
+    received: usize,
+}
+
+/// The number after `before` in the line of `log` that has `before`, and
+/// ends where `after` starts.
+fn count_in(log: &str, before: &str, after: &str) -> usize {
+    log.lines()
+        .find_map(|l| {
+            let rest = &l[l.find(before)? + before.len()..];
+            rest[..rest.find(after)?].trim().parse().ok()
+        })
+        .unwrap_or_else(|| panic!("no \"{before} N{after}\" in:\n{log}"))
+}
+
+/// The gyro graph fed 2.3 s of 1 kHz rclpy Imu, with `sensing` extra
+/// arguments and the receive loss `loss` in both nodes; the counts come from
+/// the nodes' shutdown lines and the rclpy peer.
+fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferents) -> Cycles {
     let env: Vec<(&str, &str)> = match loss {
         Some(p) => vec![("HALTERE_TEST_RX_LOSS", p)],
         None => vec![],
@@ -211,13 +232,15 @@ fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferent
         Afferents::Lockstep => (&["-p", "lockstep:=true"], &["-p", "lockstep:=true"]),
     };
     let sensing = [sensing, sensing_mode].concat();
-    let mut graph = Graph::start_in_env(domain, &sensing, decoding, &env);
-    let out = tmp(&format!(
-        "gyro_{domain}_{}_{}_{}.json",
+    let name = format!(
+        "gyro_{domain}_{}_{}_{}",
         loss.unwrap_or("0"),
         mode as u8,
         sensing.len()
-    ));
+    );
+    let logs = tmp(&name);
+    let mut graph = Graph::start_logged_in_env(domain, &sensing, decoding, &logs, &env);
+    let out = tmp(&format!("{name}.json"));
     let status = python(
         90,
         if mode == Afferents::Lockstep {
@@ -233,23 +256,37 @@ fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferent
     .unwrap();
     graph.stop();
     assert!(status.success(), "the rclpy peer failed: {status}");
-    read_json(&out)["received"].as_array().unwrap().len()
+    let log = |node: &str| std::fs::read_to_string(logs.join(format!("{node}.log"))).unwrap();
+    Cycles {
+        published: count_in(
+            &log("haltere_sensing"),
+            "rejected), ",
+            " stroke cycles published",
+        ),
+        decoded: count_in(
+            &log("rate_decoding"),
+            "shutting down after ",
+            " Imu messages",
+        ),
+        received: read_json(&out)["received"].as_array().unwrap().len(),
+    }
 }
 
 /// `reliable_afferents` repairs what the fragments of a deflection-carrying
-/// message lose (best-effort loses about 72 % of the cycles here).
+/// message lose (best-effort loses about 70 % of the cycles here): of the
+/// cycles haltere_sensing publishes, rate_decoding decodes at least 98 %
+/// (the last may still be open at the end). The rclpy peer's count is
+/// printed, not asserted: its Python reader can fall behind on a busy
+/// machine, which is not this hop.
 #[test]
 fn reliable_afferents_keep_the_gyro_cycles_at_10_percent_loss() {
     let deflection: &[&str] = &["-p", "include_deflection:=true"];
-    let clean = gyro_cycles(152, deflection, None, Afferents::Reliable);
-    let lossy = gyro_cycles(153, deflection, Some(LOSS), Afferents::Reliable);
-    eprintln!(
-        "reliable afferents, include_deflection: {clean} cycles loss-free, {lossy} at 10 % loss"
-    );
-    assert!(clean > 300, "only {clean} cycles loss-free");
+    let c = gyro_cycles(153, deflection, Some(LOSS), Afferents::Reliable);
+    eprintln!("reliable afferents, include_deflection, 10 % loss: {c:?}");
+    assert!(c.published > 300, "{c:?}");
     assert!(
-        lossy as f64 >= 0.98 * clean as f64,
-        "{lossy} of {clean} cycles at 10 % loss: reliable afferents lost more than 2 %"
+        c.decoded as f64 >= 0.98 * c.published as f64,
+        "{c:?}: reliable afferents lost more than 2 % of the stroke cycles"
     );
 }
 
@@ -282,12 +319,20 @@ fn gyro_stroke_cycles_lost_at_10_percent_loss() {
     ] {
         let clean = gyro_cycles(149, sensing, None, mode);
         let lossy = gyro_cycles(149, sensing, Some(LOSS), mode);
+        let lost = |c: Cycles| c.published.saturating_sub(c.decoded);
         rows.push(format!(
-            "{label}: {clean} stroke cycles decoded loss-free, {lossy} at 10 % loss: {} lost ({:.0} %)",
-            clean.saturating_sub(lossy),
-            100.0 * clean.saturating_sub(lossy) as f64 / clean.max(1) as f64
+            "{label}: loss-free {} published, {} decoded, {} received by rclpy; \
+             10 % loss {} published, {} decoded ({} lost, {:.0} %), {} received by rclpy",
+            clean.published,
+            clean.decoded,
+            clean.received,
+            lossy.published,
+            lossy.decoded,
+            lost(lossy),
+            100.0 * lost(lossy) as f64 / lossy.published.max(1) as f64,
+            lossy.received
         ));
-        assert!(clean > 300, "{label}: only {clean} cycles loss-free");
+        assert!(clean.decoded > 300, "{label}: only {clean:?} loss-free");
     }
     for r in &rows {
         eprintln!("{r}");
