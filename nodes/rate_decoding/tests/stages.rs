@@ -159,11 +159,9 @@ fn framing_the_steps_per_stroke_cycle_changes_no_estimate() {
     }
 }
 
-/// Afferents from a sensing side with other settings than the decoder's
-/// calibration are refused with the field named, counted, and leave the
-/// stage decoding the matching ones as before.
-#[test]
-fn afferents_from_other_settings_are_refused_by_field_and_counted() {
+/// The printed decoder calibrated for the default settings, its stage
+/// parameters and a sensing stage with the same settings.
+fn printed_decoding() -> (DecodingParams, rate_decoding::Calibration, SensingStage) {
     let haltere = HaltereParams::default();
     let campaniform = CampaniformParams::default();
     let kind = DecoderKind::Campaniform;
@@ -174,12 +172,22 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
         decoder: kind,
         ..Default::default()
     };
-    let mut sensing = SensingStage::new(SensingParams {
+    let sensing = SensingStage::new(SensingParams {
         haltere,
         campaniform,
         ..Default::default()
     })
     .unwrap();
+    (params, cal, sensing)
+}
+
+/// Afferents from a sensing side with other settings than the decoder's
+/// calibration are refused with the field named, counted, and leave the
+/// stage decoding the matching ones as before.
+#[test]
+fn afferents_from_other_settings_are_refused_by_field_and_counted() {
+    let (params, cal, mut sensing) = printed_decoding();
+    let (haltere, campaniform) = (params.haltere, params.campaniform);
     let mut good = Vec::new();
     for (t_ns, w) in samples().into_iter().take(60) {
         good.extend(
@@ -265,22 +273,8 @@ fn afferents_from_other_settings_are_refused_by_field_and_counted() {
 /// messages of a side confirm it, and decoding resumes on the new base.
 #[test]
 fn strays_empties_and_repeats_are_refused_and_a_confirmed_jump_is_taken() {
-    let haltere = HaltereParams::default();
-    let campaniform = CampaniformParams::default();
-    let kind = DecoderKind::Campaniform;
-    let cal = calibrate(kind, &haltere, &campaniform, &CalibrationSpec::default()).unwrap();
-    let params = DecodingParams {
-        haltere,
-        campaniform,
-        decoder: kind,
-        ..Default::default()
-    };
-    let mut sensing = SensingStage::new(SensingParams {
-        haltere,
-        campaniform,
-        ..Default::default()
-    })
-    .unwrap();
+    let (params, cal, mut sensing) = printed_decoding();
+    let haltere = params.haltere;
     let good: Vec<_> = samples()
         .into_iter()
         .flat_map(|(t_ns, w)| sensing.push(&imu(t_ns, w)).unwrap().afferents)
