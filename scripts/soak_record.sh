@@ -17,10 +17,13 @@
 #   its first, last and largest value, and the growth from the first minute
 #   to the end;
 # * messages lost: /fly/imu/truth published vs recorded (each message k
-#   carries angular_velocity.x = k, so the missing ones are counted
+#   is stamped 100 s + k / RATE, so the missing ones are counted
 #   exactly), and the gaps in stroke_cycle of the recorded afferents and in
 #   the /haltere/imu stamps (an upper bound: the nodes' own drops count
-#   there too).
+#   there too);
+# * whether the gyro ran the whole stream: each afferents topic and
+#   /haltere/imu must hold at least 99 % of one message per stroke period
+#   of the stream's length (gyro_topics_short lists those that do not).
 # Run it nice'd on a shared machine: nice -n 19 scripts/soak_record.sh.
 # Needs .venv (scripts/setup_python.sh). Exit 0 when nothing was lost, 1
 # otherwise, 2 on bad usage.
@@ -114,15 +117,15 @@ kill -TERM "$recorder"
 wait "$recorder" || { echo "soak_record.sh: haltere record failed (see $out/record.log)" >&2; exit 1; }
 pids=("${pids[@]:0:${#pids[@]}-2}")
 
-python - "$out" "$bag" <<'EOF'
+python - "$out" "$bag" "$rate" <<'EOF'
 import csv, json, sys
 from pathlib import Path
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-out, bag = Path(sys.argv[1]), Path(sys.argv[2])
+out, bag, rate = Path(sys.argv[1]), Path(sys.argv[2]), float(sys.argv[3])
 sent = json.load(open(out / "sent.json"))["count"]
-truth_k, cycles, imu_stamps, counts = set(), {}, [], {}
+truth_k, cycles, imu_stamps, counts, beat_hz = set(), {}, [], {}, 0.0
 def key(p):
     stem, _, n = p.stem.rpartition("_")
     return int(n) if n.isdigit() else -1
@@ -131,9 +134,11 @@ for path in sorted(bag.glob("*.mcap"), key=key):
         for _, ch, _, m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             counts[ch.topic] = counts.get(ch.topic, 0) + 1
             if ch.topic == "/fly/imu/truth":
-                truth_k.add(int(m.angular_velocity.x))
+                ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                truth_k.add(round((ns - 100 * 10**9) * rate / 1e9))
             elif ch.topic.endswith("/afferents"):
                 cycles.setdefault(ch.topic, []).append(m.stroke_cycle)
+                beat_hz = m.beat_freq_hz
             elif ch.topic == "/haltere/imu":
                 imu_stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
 def gaps(xs):
@@ -147,6 +152,10 @@ d = sorted(b - a for a, b in zip(imu_stamps, imu_stamps[1:]))
 period = d[len(d) // 2] if d else 0
 imu_gaps = sum(max(0, round(x / period) - 1) for x in d) if period else 0
 meta = (bag / "metadata.yaml").read_text()
+# The gyro must have run the whole stream: one stroke cycle per period.
+expected_cycles = int(sent / rate * beat_hz)
+gyro_topics = list(cycles) + ["/haltere/imu"] if cycles else []
+short = {k: counts.get(k, 0) for k in gyro_topics if counts.get(k, 0) < 0.99 * expected_cycles}
 report = {
     "minutes": (t[-1] if t else 0) / 60,
     "files": sorted(p.name for p in bag.glob("*.mcap")),
@@ -157,6 +166,8 @@ report = {
     "truth_lost": sent - len(truth_k),
     "afferent_cycle_gaps": {k: gaps(v) for k, v in cycles.items()},
     "haltere_imu_gaps": imu_gaps,
+    "gyro_cycles_expected": expected_cycles,
+    "gyro_topics_short": short,
     "rss_kib": {"first": rss[0] if rss else 0, "last": rss[-1] if rss else 0,
                 "max": max(rss) if rss else 0,
                 "growth_after_first_minute": (rss[-1] - after_1min[0]) if rss else 0},
@@ -165,5 +176,5 @@ report = {
 json.dump(report, open(out / "soak.json", "w"), indent=2)
 print(json.dumps(report, indent=2))
 lost = report["truth_lost"] + sum(report["afferent_cycle_gaps"].values()) + imu_gaps
-sys.exit(0 if lost == 0 and report["metadata_message_count_matches"] else 1)
+sys.exit(0 if lost == 0 and not short and report["metadata_message_count_matches"] else 1)
 EOF

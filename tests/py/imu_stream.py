@@ -9,8 +9,10 @@ Waits (40 s at most) until a subscriber of TOPIC (default /fly/imu/truth)
 has matched, lets it settle for 1 s, prints "streaming", then publishes
 RATE_HZ * SECONDS messages with rclpy's default QoS (reliable, keep-last
 10). Message k: stamp = 100 s + k / RATE_HZ, frame_id "base_link",
-angular_velocity = (k, (k mod 1009) / 256, -(k mod 4093) / 4096) (dyadic,
-so exact through JSON), linear_acceleration
+angular_velocity = ((k mod 1021) / 256, (k mod 1009) / 256, -(k mod 4093) /
+4096) (dyadic, so exact through JSON; within the gyro's ±1e4 rad/s input
+limit however long the stream: k itself is recovered from the stamp),
+linear_acceleration
 (0, 0, 9.80665), orientation identity, covariances zero. Writes
 {"sent": [{"k", "stamp_ns", "wall_ns"}...]} to OUT.json, wall_ns being
 time.time_ns() just before the publish. With SECONDS * RATE_HZ above 100000
@@ -58,7 +60,7 @@ def main():
         stamp_ns = 100_000_000_000 + int(round(k * period * 1e9))
         m.header.stamp.sec = stamp_ns // 1_000_000_000
         m.header.stamp.nanosec = stamp_ns % 1_000_000_000
-        m.angular_velocity.x = float(k)
+        m.angular_velocity.x = (k % 1021) / 256.0
         m.angular_velocity.y = (k % 1009) / 256.0
         m.angular_velocity.z = -(k % 4093) / 4096.0
         wall = time.time_ns()

@@ -175,7 +175,7 @@ fn sigkill_during_recording_keeps_every_flushed_message() {
             assert_eq!(sent[k as usize]["stamp_ns"].as_u64(), Some(ns), "{reader}");
             assert_eq!(
                 m["angular_velocity"]["x"].as_f64(),
-                Some(k as f64),
+                Some((k % 1021) as f64 / 256.0),
                 "{reader} k={k}"
             );
             assert_eq!(

@@ -99,7 +99,10 @@ fn lockstep_at_10_percent_loss_flies_the_loss_free_trajectory() {
 }
 
 /// `haltere launch launch_configs/fly.yaml` (free-run) on a scenario whose
-/// target lies on the path (reached at about 1 s loss-free), at 10 % loss.
+/// target lies on the path (reached at about 1 s loss-free), at 10 % loss,
+/// with 5 s to reach it instead of the file's 2 s: the plant's clock starts
+/// before the lossy discovery has joined every node (a take-off at 0.96 s
+/// was seen on a busy machine), which is start-up, not the loop.
 struct Launch {
     child: Option<Child>,
     log: PathBuf,
@@ -109,11 +112,20 @@ impl Launch {
     fn start(domain: u16, seed: &str) -> Launch {
         let log = tmp(&format!("free_run_{seed}.log"));
         let out = std::fs::File::create(&log).unwrap();
+        let file = repo_root().join("tests/data/arena2_target_on_path.yaml");
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.contains("duration_s: 2.0"), "{}", file.display());
+        let scenario = tmp(&format!("arena2_target_on_path_5s_{seed}.yaml"));
+        std::fs::write(
+            &scenario,
+            text.replace("duration_s: 2.0", "duration_s: 5.0"),
+        )
+        .unwrap();
         let child = Command::new(haltere_with_fly_nodes())
             .arg("launch")
             .arg(repo_root().join("launch_configs/fly.yaml"))
             .args(["--domain-id", &domain.to_string(), "--scenario"])
-            .arg(repo_root().join("tests/data/arena2_target_on_path.yaml"))
+            .arg(&scenario)
             .env("HALTERE_TEST_RX_LOSS", LOSS)
             .env("HALTERE_TEST_RX_LOSS_SEED", seed)
             .stdin(Stdio::null())
