@@ -249,6 +249,23 @@ pub struct GyroOut {
     pub cov: [f64; 9],
 }
 
+/// The Imu samples an rclpy peer reports as sent (`"sent": [{"stamp_ns",
+/// "w": [x, y, z]}…]`, FLU rad/s) as the embedded pipeline takes them.
+pub fn sent_rates(report: &serde_json::Value) -> Vec<(i64, [f64; 3])> {
+    report["sent"]
+        .as_array()
+        .expect("a \"sent\" list")
+        .iter()
+        .map(|s| {
+            let w = s["w"].as_array().unwrap();
+            (
+                s["stamp_ns"].as_i64().unwrap(),
+                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
+            )
+        })
+        .collect()
+}
+
 /// The embedded gyro pipeline with the default parameters (those of the
 /// committed params file, decoder `calibrated`): the sensing and decoding stages the two nodes
 /// wrap, fed the same `sensor_msgs/Imu` in-process, without DDS. Input:

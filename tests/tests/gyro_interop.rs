@@ -7,7 +7,7 @@
 use std::process::Stdio;
 use std::time::Instant;
 
-use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, Graph, GyroOut};
+use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, sent_rates, Graph, GyroOut};
 use rate_decoding::DecoderKind;
 use serde_json::Value;
 
@@ -218,18 +218,7 @@ fn feed_and_compare(
     assert_clean_exit(&mut graph);
     assert!(status.success(), "the rclpy peer failed: {status}");
     let v = read_json(&out);
-    let sent: Vec<(i64, [f64; 3])> = v["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect();
+    let sent = sent_rates(&v);
     let received = v["received"].as_array().unwrap();
     let expected = embedded_gyro_with(decoder, &sent);
     eprintln!(
@@ -343,18 +332,7 @@ fn a_rate_beyond_full_scale_raises_the_covariance_and_is_reported_saturated() {
     assert_clean_exit(&mut graph);
     assert!(status.success(), "the rclpy peer failed: {status}");
     let v = read_json(&out);
-    let sent: Vec<(i64, [f64; 3])> = v["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect();
+    let sent = sent_rates(&v);
     let expected = embedded_gyro_with(DecoderKind::Calibrated, &sent);
     let received = v["received"].as_array().unwrap();
     assert!(received.len() >= 250, "{} received", received.len());
@@ -414,18 +392,7 @@ fn the_mounting_rotation_turns_the_output_into_the_robot_frame() {
     assert_clean_exit(&mut graph);
     assert!(status.success(), "the rclpy peer failed: {status}");
     let v = read_json(&out);
-    let sent: Vec<(i64, [f64; 3])> = v["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect();
+    let sent = sent_rates(&v);
     let expected = embedded_gyro_with(DecoderKind::Calibrated, &sent);
     let received = v["received"].as_array().unwrap();
     assert!(received.len() >= 95, "{} received", received.len());

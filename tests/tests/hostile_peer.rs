@@ -20,7 +20,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use haltere_system_tests::{
-    embedded_gyro, haltere_with_fly_nodes, profile_dir, python, repo_root, Graph,
+    embedded_gyro, haltere_with_fly_nodes, profile_dir, python, repo_root, sent_rates, Graph,
 };
 use serde_json::Value;
 
@@ -101,18 +101,7 @@ fn hostile_imu_stream_into_the_gyro_leaves_its_output_as_without_it() {
         assert_eq!(*code, Some(0), "{name} did not exit cleanly");
     }
     let v = read_json(&out);
-    let sent: Vec<(i64, [f64; 3])> = v["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect();
+    let sent = sent_rates(&v);
     let bad = v["bad"].as_array().unwrap().len() as u64;
     let received = v["received"].as_array().unwrap();
     let expected = embedded_gyro(&sent);
@@ -328,18 +317,7 @@ fn hostile_afferents(domain: u16, stray: bool) {
         assert_eq!(*code, Some(0), "{name} did not exit cleanly");
     }
     let v = read_json(&out);
-    let sent: Vec<(i64, [f64; 3])> = v["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect();
+    let sent = sent_rates(&v);
     let received = v["received"].as_array().unwrap();
     let expected = embedded_gyro(&sent);
     // No cycle lost to a decoder restart: the last one or two may still be
