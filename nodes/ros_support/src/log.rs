@@ -1,12 +1,30 @@
 //! Node logging: one line on stderr (which `haltere launch` prefixes with the
 //! node name) and the same text on `/rosout` (so `rqt_console` or an rclpy
-//! `/rosout` subscriber sees it).
+//! `/rosout` subscriber sees it). The DDS layer's own records (RustDDS,
+//! ros2-client: discovery, security handshakes, key exchange) go to stderr
+//! only when `RUST_LOG` asks for them ([`dds_log_from_env`]).
 
 use std::time::{Duration, Instant};
 
 use ros2_client::log::LogLevel;
 use ros2_client::rosout::RosoutRaw;
 use ros2_client::NodeLoggingHandle;
+
+/// Sends the `log` records of RustDDS and ros2-client to stderr, filtered
+/// by `RUST_LOG` (e.g. `RUST_LOG=rustdds=warn`, `RUST_LOG=rustdds::discovery=debug`),
+/// one line each, `[LEVEL target] message`. Without `RUST_LOG` nothing is
+/// installed and those records cost nothing. Safe to call more than once.
+pub fn dds_log_from_env() {
+    let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() else {
+        return;
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .without_time()
+        .try_init();
+}
 
 /// A cloneable-by-construction logger of one node.
 pub struct Logger {

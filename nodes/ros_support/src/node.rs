@@ -92,6 +92,7 @@ impl<P: NodeParams> RosNode<P> {
                 reason: crate::params::refused(&e),
             })?;
 
+        crate::log::dds_log_from_env();
         let domain_id = crate::domain::domain_id_from_env()?;
         crate::domain::discovery_range_from_env()?;
         let context = crate::domain::dds_context_in_enclave(domain_id, args.enclave.as_deref())

@@ -159,6 +159,12 @@ pub fn params_file(
                     json!({
                         "start_timeout_s": opts.start_timeout_s,
                         "step_timeout_s": opts.step_timeout_s,
+                        // The collector stops the plant once it has
+                        // everything: until then the plant's transient-local
+                        // writers must stay up, for a reader that matched
+                        // late (a secured pair exchanges crypto tokens per
+                        // pair of endpoints) or a sample still being repaired.
+                        "end_linger_s": DRAIN_TIMEOUT.as_secs_f64(),
                     }),
                 );
             }
@@ -330,7 +336,14 @@ impl Collected {
     /// `Ok(())` once the flight is over and everything of it is in; else
     /// what is still missing.
     fn complete(&self, period_ns: i64) -> Result<(), String> {
-        let end = self.end.as_ref().ok_or("no /fly/state with an outcome")?;
+        let end = self.end.as_ref().ok_or_else(|| {
+            format!(
+                "no /fly/state with an outcome ({} states received, the latest at t = {:.3} s; {} messages undecodable)",
+                self.status.len(),
+                self.status.iter().map(|s| s.t_ns).max().unwrap_or(0) as f64 * 1e-9,
+                self.undecodable
+            )
+        })?;
         let t_end = end.t_ns;
         // Steps 0, P, 2P, … before the end, and the end itself.
         let steps = ((t_end + period_ns - 1) / period_ns) as usize;
@@ -755,6 +768,33 @@ async fn run_graph(
             }
         }
     };
+    // Which collector readers never matched a writer (secured discovery
+    // matches each pair of endpoints on its own).
+    let unmatched: Vec<&str> = [
+        ("/fly/odom", odom.get_publisher_count(&node)),
+        ("/fly/state", state.get_publisher_count(&node)),
+        ("/fly/nav_command", nav.get_publisher_count(&node)),
+        ("/fly/control_debug", debug.get_publisher_count(&node)),
+        ("/haltere/rate_cycle", cycle.get_publisher_count(&node)),
+        (
+            "/lockstep/haltere_sensing",
+            sensing.get_publisher_count(&node),
+        ),
+        (
+            "/lockstep/rate_decoding",
+            decoding.get_publisher_count(&node),
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(topic, n)| (n == 0).then_some(topic))
+    .collect();
+    let failure = failure.map(|e| match unmatched.is_empty() {
+        true => e,
+        false => anyhow!(
+            "{e:#} (the collector has no matched publisher of {})",
+            unmatched.join(", ")
+        ),
+    });
     bar.set_message("stopping the nodes");
     let grace = Duration::from_secs_f64(opts.grace_s);
     let ends = nodes.stop(grace);
