@@ -29,6 +29,7 @@ fly_plant:
       start_timeout_s: 60.0      # s, first wrench (the decoder calibrates first)
       step_timeout_s: 5.0        # s, every later wrench
       end_linger_s: 1.0          # s, stay up after the final state
+      wait_for_collector: false  # true: the first step also waits for /lockstep/collector
 
 # The Ch. 5 halteres (§5.3.3): 150 Hz beat, 300 Hz natural frequency, critical
 # damping, dt = 5e-5 s, and the Ch. 5 field (110 sensilla over (0, 12.5 mrad]).

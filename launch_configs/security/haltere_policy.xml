@@ -22,6 +22,7 @@
         <profile ns="/" node="fly_plant">
           <topics subscribe="ALLOW">
             <topic>/fly/wrench</topic>
+            <topic>/lockstep/collector</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/clock</topic>
@@ -113,6 +114,9 @@
             <topic>/haltere/rate_cycle</topic>
             <topic>/lockstep/haltere_sensing</topic>
             <topic>/lockstep/rate_decoding</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/lockstep/collector</topic>
           </topics>
         </profile>
       </profiles>

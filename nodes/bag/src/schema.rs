@@ -116,7 +116,9 @@ impl MsgType {
             "/fly/control_debug" => MsgType::ControlDebug,
             "/fly/wrench" => MsgType::WrenchStamped,
             "/arena/markers" => MsgType::MarkerArray,
-            "/lockstep/haltere_sensing" | "/lockstep/rate_decoding" => MsgType::LockstepProgress,
+            "/lockstep/haltere_sensing" | "/lockstep/rate_decoding" | "/lockstep/collector" => {
+                MsgType::LockstepProgress
+            }
             _ => return None,
         })
     }
@@ -230,6 +232,7 @@ mod tests {
             ("/arena/markers", MsgType::MarkerArray),
             ("/lockstep/haltere_sensing", MsgType::LockstepProgress),
             ("/lockstep/rate_decoding", MsgType::LockstepProgress),
+            ("/lockstep/collector", MsgType::LockstepProgress),
         ] {
             assert_eq!(MsgType::of_known_topic(topic), Some(t), "{topic}");
         }

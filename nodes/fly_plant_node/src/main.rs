@@ -28,7 +28,9 @@
 //!   a log line), step, publish k + 1. The first wrench may take
 //!   `lockstep.start_timeout_s`, every later one `lockstep.step_timeout_s`;
 //!   a time-out ends the node with exit code 3 and an error naming
-//!   `/fly/wrench`. At the end of the flight it publishes the final
+//!   `/fly/wrench`. With `lockstep.wait_for_collector` the first step also
+//!   waits for a `LockstepProgress` on `/lockstep/collector` (a recorder
+//!   that must have the whole flight is receiving). At the end of the flight it publishes the final
 //!   odometry, Imu and state (outcome set), lingers
 //!   `lockstep.end_linger_s` so that reliable readers get them, and exits 0.
 //! * **Free-run** (`mode: free_run`): steps at `real_time_factor` × wall
@@ -61,8 +63,8 @@ use haltere_msgs::std_srvs::{
     SetBool, SetBoolRequest, SetBoolResponse, Trigger, TriggerRequest, TriggerResponse,
 };
 use haltere_msgs::{
-    Clock, ColorRGBA, DiagnosticStatus, Header, Imu, Marker, MarkerArray, Odometry, Point,
-    TFMessage, Time, TransformStamped, WrenchStamped,
+    Clock, ColorRGBA, DiagnosticStatus, Header, Imu, LockstepProgress, Marker, MarkerArray,
+    Odometry, Point, TFMessage, Time, TransformStamped, WrenchStamped,
 };
 use haltere_ros::log::publish_logged;
 use haltere_ros::node::ServiceServer;
@@ -107,6 +109,10 @@ pub struct LockstepParams {
     /// publishes 0 at once), so 100 Hz is enough; every exchange step would
     /// cost four deliveries a step (one a node).
     pub clock_rate_hz: f64,
+    /// Before the first step, also wait (within `start_timeout_s`) for a
+    /// `LockstepProgress` on `/lockstep/collector`: a recorder that needs
+    /// the whole flight (`haltere fly --graph`) says that it is receiving.
+    pub wait_for_collector: bool,
 }
 
 impl Default for LockstepParams {
@@ -116,6 +122,7 @@ impl Default for LockstepParams {
             step_timeout_s: 5.0,
             end_linger_s: 1.0,
             clock_rate_hz: 100.0,
+            wait_for_collector: false,
         }
     }
 }
@@ -452,13 +459,18 @@ fn outcome_line(o: &Outcome, stage: &PlantStage) -> String {
     )
 }
 
-/// The plant's two services.
+/// The plant's two services, and the collector's start signal when
+/// `lockstep.wait_for_collector` asks for it.
 struct Services {
     reset: ServiceServer<Trigger>,
     reset_name: String,
     pause: ServiceServer<SetBool>,
     pause_name: String,
+    collector: Option<Subscription<LockstepProgress>>,
 }
+
+/// The topic of the collector's start signal.
+const COLLECTOR_TOPIC: &str = "/lockstep/collector";
 
 async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut ros = RosNode::<PlantNodeParams>::start("fly_plant", args)?;
@@ -497,11 +509,19 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     };
     let (reset, reset_name) = ros.private_server::<Trigger>("reset")?;
     let (pause, pause_name) = ros.private_server::<SetBool>("pause")?;
+    let collector = match lockstep && params.lockstep.wait_for_collector {
+        true => Some(
+            ros.subscription::<LockstepProgress>(COLLECTOR_TOPIC, &qos::lockstep_subscription())?
+                .0,
+        ),
+        false => None,
+    };
     let services = Services {
         reset,
         reset_name,
         pause,
         pause_name,
+        collector,
     };
     let sc = stage.scenario();
     ros.log.info(format!(
@@ -641,6 +661,13 @@ async fn lockstep_run(
                 }
             }
         };
+        // The first step also waits for the collector, within the same
+        // time-out (the wrench does not depend on it).
+        if let (true, Some(c)) = (first, &services.collector) {
+            if !wait_for_collector(ros, c, deadline, timeout, &mut shutdown).await? {
+                return Ok(());
+            }
+        }
         let wrench = match check_wrench(&wrench) {
             Ok(()) => {
                 last_good = Some(wrench.clone());
@@ -689,6 +716,46 @@ async fn lockstep_run(
                 // Unreachable: the wrench was checked and the flight had not ended.
                 return Err(StartError::Ros(format!("plant step refused: {e}")));
             }
+        }
+    }
+}
+
+/// Waits for the collector's start signal: `Ok(true)` when it came,
+/// `Ok(false)` on a signal, [`StartError::PeerTimeout`] at `deadline`.
+async fn wait_for_collector(
+    ros: &RosNode<PlantNodeParams>,
+    collector: &Subscription<LockstepProgress>,
+    deadline: tokio::time::Instant,
+    timeout: f64,
+    shutdown: &mut std::pin::Pin<
+        &mut impl std::future::Future<Output = haltere_ros::shutdown::Signal>,
+    >,
+) -> Result<bool, StartError> {
+    let started = Instant::now();
+    let mut signals = Box::pin(collector.async_stream());
+    loop {
+        tokio::select! {
+            sig = shutdown.as_mut() => {
+                ros.log.info(format!("{sig}: shutting down before the first step"));
+                return Ok(false);
+            }
+            _ = tokio::time::sleep_until(deadline) => {
+                return Err(StartError::PeerTimeout(format!(
+                    "lockstep: no {COLLECTOR_TOPIC} within {timeout} s (lockstep.start_timeout_s), \
+                     and lockstep.wait_for_collector is set: is the collector running, on this domain?"
+                )));
+            }
+            item = signals.next() => match item {
+                Some(Ok(_)) => {
+                    ros.log.info(format!(
+                        "lockstep: the collector is receiving after {:.2} s",
+                        started.elapsed().as_secs_f64()
+                    ));
+                    return Ok(true);
+                }
+                Some(Err(e)) => ros.log.warn(format!("malformed {COLLECTOR_TOPIC} rejected: {e:?}")),
+                None => return Err(StartError::Ros(format!("{COLLECTOR_TOPIC}: the subscription ended"))),
+            },
         }
     }
 }

@@ -2,14 +2,17 @@
 //! lockstep protocol (waits for the wrench stamped t_k, exit 3 naming
 //! `/fly/wrench` when none comes) and free-run robustness (a NaN wrench is
 //! rejected, the plant keeps flying). The test is the plant's only peer, a
-//! ros2-client node in this process. Domains 160–163 belong to these tests.
+//! ros2-client node in this process. Domains 160–163 and 169 belong to these
+//! tests.
 
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::{Stream, StreamExt};
-use haltere_msgs::{DiagnosticStatus, Header, Odometry, RosType, Time, Vector3, WrenchStamped};
+use haltere_msgs::{
+    DiagnosticStatus, Header, LockstepProgress, Odometry, RosType, Time, Vector3, WrenchStamped,
+};
 use haltere_ros::qos;
 use ros2_client::{
     Context, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
@@ -239,6 +242,72 @@ async fn lockstep_steps_only_on_the_wrench_of_the_step() {
     );
     assert!(err.contains("stamped 999 ns dropped"), "{err}");
     assert!(err.contains("torque is not finite"), "{err}");
+}
+
+/// `lockstep.wait_for_collector`: the wrench of step 0 alone does not step
+/// the plant; without the collector's signal it exits 3 naming
+/// `/lockstep/collector`, and with it (sent after the wrench) it steps.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lockstep_waits_for_the_collector_when_asked() {
+    let (_ctx, mut node) = peer(169);
+    let odom = subscription::<Odometry>(&mut node, "/fly/odom", &qos::lockstep_subscription());
+    let wrenches = publisher::<WrenchStamped>(&mut node, "/fly/wrench", &qos::lockstep_publisher());
+    let collector =
+        publisher::<LockstepProgress>(&mut node, "/lockstep/collector", &qos::lockstep_publisher());
+    let mut odoms = Box::pin(
+        odom.async_stream()
+            .map(|r| r.ok().map(|(m, _)| m.header.stamp.as_nanos())),
+    );
+    let args = |timeout: &'static str| {
+        [
+            "-p",
+            "mode:=lockstep",
+            "-p",
+            "lockstep.wait_for_collector:=true",
+            "-p",
+            timeout,
+        ]
+    };
+    // No collector: exit 3 naming it, after the wrench of step 0 came.
+    let mut child = plant(169, &args("lockstep.start_timeout_s:=3.0"));
+    assert_eq!(next(&mut odoms, 20.0).await, Some(0));
+    wrenches.async_publish(wrench(0, 1.0)).await.unwrap();
+    let (code, err) =
+        tokio::task::spawn_blocking(move || wait_exit(&mut child, Duration::from_secs(30)))
+            .await
+            .unwrap();
+    assert_eq!(code, Some(3), "{err}");
+    assert!(
+        err.contains("/lockstep/collector") && err.contains("wait_for_collector"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("first wrench"),
+        "stepped without the collector:\n{err}"
+    );
+    // With the collector's signal the plant steps (the wrench of step 0
+    // reaches it from the peer's transient-local history).
+    let mut child = plant(169, &args("lockstep.start_timeout_s:=30.0"));
+    assert_eq!(next(&mut odoms, 20.0).await, Some(0));
+    assert_eq!(
+        next(&mut odoms, 1.0).await,
+        None,
+        "stepped before the collector's signal"
+    );
+    let ready = LockstepProgress {
+        header: Header::new(Time::ZERO, "test_collector"),
+        inputs: 0,
+        outputs: 0,
+    };
+    collector.async_publish(ready).await.unwrap();
+    assert_eq!(next(&mut odoms, 10.0).await, Some(1_000_000));
+    sigint(&child);
+    let (code, err) =
+        tokio::task::spawn_blocking(move || wait_exit(&mut child, Duration::from_secs(20)))
+            .await
+            .unwrap();
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("the collector is receiving"), "{err}");
 }
 
 /// Free-run: NaN wrenches are rejected with a log line, the plant keeps

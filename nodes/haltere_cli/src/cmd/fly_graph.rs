@@ -11,7 +11,10 @@
 //! 2. A collector node in this process subscribes with the lockstep QoS
 //!    (reliable, transient-local, keep-last 1000) to everything the
 //!    recorder needs; it exists before any node starts, and transient-local
-//!    writers give it step 0 even when it matches late.
+//!    writers give it step 0 even when it matches late. The plant waits
+//!    (`lockstep.wait_for_collector`) for its signal on
+//!    `/lockstep/collector` before the first step, and lingers after the
+//!    last until the collector stops it.
 //! 3. The five nodes start on a private domain (`--domain-id`, else
 //!    [`private_domain`]) with their output prefixed `[node]` into
 //!    `<out>/graph/nodes.log` (warnings and errors also on the terminal).
@@ -42,8 +45,8 @@ use flight_sim::{FeedbackMode, Flight, LoopParams, SimConfig};
 use fly_plant::stage::PlantStatus;
 use futures::{stream::select_all, StreamExt};
 use haltere_msgs::{
-    ControlDebug, DiagnosticStatus, HaltereRateCycle, Imu, LockstepProgress, NavCommand, Odometry,
-    RosType,
+    ControlDebug, DiagnosticStatus, HaltereRateCycle, Header, Imu, LockstepProgress, NavCommand,
+    Odometry, RosType, Time,
 };
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ros2_client::{Name, Node, NodeName, NodeOptions};
@@ -165,6 +168,10 @@ pub fn params_file(
                         // late (a secured pair exchanges crypto tokens per
                         // pair of endpoints) or a sample still being repaired.
                         "end_linger_s": DRAIN_TIMEOUT.as_secs_f64(),
+                        // ... and must not step before the collector is
+                        // receiving, or a reader that matches late misses
+                        // more than the writers' 1000-step history.
+                        "wait_for_collector": true,
                     }),
                 );
             }
@@ -273,6 +280,8 @@ struct Collected {
     sensing: Vec<(i64, u64)>,
     /// Decoding progress with the most inputs: (pairs decoded, Imu published).
     decoding: (u64, u64),
+    /// Any decoding progress arrived (its "ready" is `(0, 0)`).
+    decoding_seen: bool,
     /// The first status with an outcome.
     end: Option<PlantStatus>,
     /// Latest plant time seen, ns.
@@ -322,6 +331,7 @@ impl Collected {
             In::Cycle(c) => self.cycles.push(c),
             In::Sensing(p) => self.sensing.push((p.header.stamp.as_nanos(), p.outputs)),
             In::Decoding(p) => {
+                self.decoding_seen = true;
                 if p.inputs >= self.decoding.0 {
                     self.decoding = (p.inputs, p.outputs);
                 }
@@ -331,6 +341,20 @@ impl Collected {
                 self.first_bad.get_or_insert(e);
             }
         }
+    }
+
+    /// Whether the collector receives from every node, so that the plant
+    /// may take its first step: step 0's odometry, state, NavCommand and
+    /// sensing progress, and decoding's "ready", are in (the first
+    /// `/fly/control_debug` and `/haltere/rate_cycle` come only after the
+    /// first step: `late_writers_matched` says their writers are matched).
+    fn receiving(&self, late_writers_matched: bool) -> bool {
+        late_writers_matched
+            && self.odom.iter().any(|m| m.header.stamp.as_nanos() == 0)
+            && self.status.iter().any(|s| s.t_ns == 0)
+            && self.nav.iter().any(|m| m.header.stamp.as_nanos() == 0)
+            && self.sensing.iter().any(|&(t, _)| t == 0)
+            && self.decoding_seen
     }
 
     /// `Ok(())` once the flight is over and everything of it is in; else
@@ -485,6 +509,26 @@ where
     node.create_subscription::<T>(&t, None)
         .map_err(|e| anyhow!("subscribe {topic}: {e:?}"))
 }
+
+/// A lockstep publisher of `T` on `topic`.
+fn publish<T>(node: &mut Node, topic: &str) -> anyhow::Result<ros2_client::Publisher<T>>
+where
+    T: RosType + serde::Serialize + 'static,
+{
+    let name = Name::parse(topic).map_err(|e| anyhow!("topic {topic}: {e}"))?;
+    let t = node
+        .create_topic(
+            &name,
+            T::message_type_name(),
+            &haltere_ros::qos::lockstep_publisher(),
+        )
+        .map_err(|e| anyhow!("create topic {topic}: {e:?}"))?;
+    node.create_publisher::<T>(&t, None)
+        .map_err(|e| anyhow!("publisher {topic}: {e:?}"))
+}
+
+/// The collector's start signal to the plant (`lockstep.wait_for_collector`).
+const COLLECTOR_TOPIC: &str = "/lockstep/collector";
 
 /// Runs the flight over the graph; returns it and the wall time, s.
 pub fn fly(
@@ -651,6 +695,8 @@ async fn run_graph(
     let cycle = subscribe::<HaltereRateCycle>(&mut node, "/haltere/rate_cycle")?;
     let sensing = subscribe::<LockstepProgress>(&mut node, "/lockstep/haltere_sensing")?;
     let decoding = subscribe::<LockstepProgress>(&mut node, "/lockstep/rate_decoding")?;
+    let start_signal = publish::<LockstepProgress>(&mut node, COLLECTOR_TOPIC)?;
+    let mut start_sent = false;
     fn lift<T, E: std::fmt::Debug>(
         r: Result<(T, ros2_client::MessageInfo), E>,
         f: fn(T) -> In,
@@ -729,7 +775,20 @@ async fn run_graph(
     let failure: Option<anyhow::Error> = loop {
         tokio::select! {
             m = inputs.next() => match m {
-                Some(m) => got.take(m),
+                Some(m) => {
+                    got.take(m);
+                    let late = debug.get_publisher_count(&node) > 0
+                        && cycle.get_publisher_count(&node) > 0;
+                    if !start_sent && got.receiving(late) {
+                        let m = LockstepProgress {
+                            header: Header::new(Time::ZERO, "haltere_fly_graph"),
+                            inputs: 0,
+                            outputs: 0,
+                        };
+                        start_sent = start_signal.async_publish(m).await.is_ok();
+                        bar.set_message(format!("domain {domain}: flying"));
+                    }
+                }
                 None => break Some(anyhow!("the collector's subscriptions closed")),
             },
             _ = tick.tick() => {
