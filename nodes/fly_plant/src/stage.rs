@@ -292,11 +292,21 @@ impl PlantStatus {
     }
 }
 
+/// How far beyond the species' flight envelope (Table 5-1) a wrench is
+/// refused as absurd rather than flown: a force beyond `ABSURD_FACTOR ·
+/// m · (g + max(a_h,max, a_v,max))`, or a torque component beyond
+/// `ABSURD_FACTOR · I_ii · α_max` (body FRD, diagonal inertia). Below it
+/// the plant flies whatever it gets and judges the outcome (`diverged`).
+pub const ABSURD_FACTOR: f64 = 1000.0;
+
 /// Why a wrench was refused; the plant keeps its state.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WrenchRejected {
     #[error("wrench {0} is not finite")]
     NonFinite(&'static str),
+    /// Beyond [`ABSURD_FACTOR`] times the species' flight envelope.
+    #[error("wrench {0} = {1:.3e} is absurd: beyond {2:.3e} ({ABSURD_FACTOR}× the species' flight envelope)")]
+    Absurd(&'static str, f64, f64),
     #[error("the flight has ended")]
     Ended,
 }
@@ -493,12 +503,9 @@ impl PlantStage {
             && -f.z <= self.weight_n
     }
 
-    /// Advances one exchange period with `wrench` (body FLU) held. Returns
-    /// the outcome when the flight ends within it.
-    pub fn step(&mut self, wrench: &WrenchStamped) -> Result<Option<&Outcome>, WrenchRejected> {
-        if self.outcome.is_some() {
-            return Err(WrenchRejected::Ended);
-        }
+    /// Whether [`PlantStage::step`] would take `wrench`: finite, and within
+    /// [`ABSURD_FACTOR`] of the flight envelope (the flight's end aside).
+    pub fn check_wrench(&self, wrench: &WrenchStamped) -> Result<(), WrenchRejected> {
         let w = &wrench.wrench;
         if !w.force.is_finite() {
             return Err(WrenchRejected::NonFinite("force"));
@@ -506,7 +513,37 @@ impl PlantStage {
         if !w.torque.is_finite() {
             return Err(WrenchRejected::NonFinite("torque"));
         }
+        let sp = &self.params.species;
+        let a = STANDARD_GRAVITY
+            + sp.max_horizontal_acceleration_m_s2
+                .max(sp.max_vertical_acceleration_m_s2);
+        let max_force = ABSURD_FACTOR * sp.mass_kg * a;
         let (force, torque) = w.to_body_frd();
+        if force.norm() > max_force {
+            return Err(WrenchRejected::Absurd("|force|", force.norm(), max_force));
+        }
+        let i = &sp.inertia;
+        for (name, t, i_ii) in [
+            ("torque x", torque.x, i.ixx),
+            ("torque y", torque.y, i.iyy),
+            ("torque z", torque.z, i.izz),
+        ] {
+            let max = ABSURD_FACTOR * i_ii * sp.max_angular_acceleration_rad_s2;
+            if t.abs() > max {
+                return Err(WrenchRejected::Absurd(name, t, max));
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances one exchange period with `wrench` (body FLU) held. Returns
+    /// the outcome when the flight ends within it.
+    pub fn step(&mut self, wrench: &WrenchStamped) -> Result<Option<&Outcome>, WrenchRejected> {
+        if self.outcome.is_some() {
+            return Err(WrenchRejected::Ended);
+        }
+        self.check_wrench(wrench)?;
+        let (force, torque) = wrench.wrench.to_body_frd();
         let command = Wrench::new(force, torque);
         let step_ns = self.params.step_ns();
         for _ in 0..self.params.exchange_substeps {
@@ -594,6 +631,35 @@ mod tests {
         // Specific force of a fly standing on the floor: +g up (FLU z).
         let a = p.imu().linear_acceleration;
         assert!((a.z - STANDARD_GRAVITY).abs() < 1e-12 && a.x == 0.0 && a.y == 0.0);
+    }
+
+    #[test]
+    fn a_wrench_beyond_the_envelope_bound_is_refused_and_one_within_is_flown() {
+        let sp = Species::calliphora_vicina();
+        let max_force = ABSURD_FACTOR
+            * sp.mass_kg
+            * (STANDARD_GRAVITY
+                + sp.max_horizontal_acceleration_m_s2
+                    .max(sp.max_vertical_acceleration_m_s2));
+        let max_roll = ABSURD_FACTOR * sp.inertia.ixx * sp.max_angular_acceleration_rad_s2;
+        let mut p = stage();
+        let mut w = p.resting_wrench(Time::ZERO);
+        w.wrench.force.z = 1.001 * max_force;
+        assert!(matches!(
+            p.step(&w),
+            Err(WrenchRejected::Absurd("|force|", ..))
+        ));
+        let mut t = p.resting_wrench(Time::ZERO);
+        t.wrench.torque.x = -1.001 * max_roll;
+        assert!(matches!(
+            p.step(&t),
+            Err(WrenchRejected::Absurd("torque x", ..))
+        ));
+        assert_eq!(p.time_ns(), 0, "a refused wrench changes nothing");
+        w.wrench.force.z = 0.999 * max_force;
+        assert!(p.step(&w).is_ok(), "within the bound the plant flies it");
+        t.wrench.torque.x = -0.999 * max_roll;
+        assert!(p.check_wrench(&t).is_ok());
     }
 
     #[test]

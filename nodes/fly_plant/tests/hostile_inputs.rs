@@ -2,16 +2,17 @@
 //! §1): a clean stream of wrenches (a fly lifting off and turning, 0.3 s of
 //! 1 kHz exchange steps, as the free-run node holds the latest wrench) with
 //! hostile wrenches interleaved at random positions, each a copy of the next
-//! valid wrench with one or several force or torque components NaN, +Inf or
-//! −Inf. Checked: nothing panics, every hostile wrench is refused, and after
+//! valid wrench with one or several force or torque components NaN, ±Inf,
+//! or finite but absurd (±1e6, ±1e300: beyond `ABSURD_FACTOR` times the
+//! species' flight envelope, a few N and mN·m for Calliphora). Checked: nothing panics, every hostile wrench is refused, and after
 //! every valid step the stage's outputs (the step's outcome, odometry, Imu,
 //! status) are equal (`assert_eq!`) to those of a stage fed only the valid
 //! wrenches.
 //!
 //! Not hostile here:
-//! * a finite but huge wrench (±1e300 N): `PlantStage::step` documents no
-//!   limit and takes it; the flight then ends as `diverged` (or leaves the
-//!   arena), which is the plant's documented judgement, not a refusal;
+//! * a large wrench within the bound: the plant flies it and judges the
+//!   outcome (`diverged`, left the arena); the bound itself is checked in
+//!   `fly_plant::stage`'s unit tests;
 //! * the wrench stamp: `PlantStage::step` does not read it. The free-run
 //!   time rules (not later than the plant's time, then
 //!   `haltere_msgs::stamp_guard`) are applied by the node binary
@@ -63,7 +64,15 @@ fn clean(weight_n: f64) -> Vec<WrenchStamped> {
 type Hostile = Vec<(usize, f64)>;
 
 fn hostile() -> impl Strategy<Value = Hostile> {
-    let value = prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]);
+    let value = prop::sample::select(vec![
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        1e6,
+        -1e6,
+        1e300,
+        -1e300,
+    ]);
     prop::collection::vec((0..6usize, value), 1..=3)
 }
 

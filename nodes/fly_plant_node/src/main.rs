@@ -405,21 +405,16 @@ impl Outputs {
     }
 }
 
-/// What a wrench message is worth: `Ok` when usable.
-fn check_wrench(w: &WrenchStamped) -> Result<(), String> {
+/// What a wrench message is worth: `Ok` when usable (a valid stamp, and
+/// what `PlantStage::check_wrench` takes: finite, not absurd).
+fn check_wrench(stage: &PlantStage, w: &WrenchStamped) -> Result<(), String> {
     if w.header.stamp.nanosec >= 1_000_000_000 {
         return Err(format!(
             "header.stamp.nanosec = {} is not below 10^9",
             w.header.stamp.nanosec
         ));
     }
-    if !w.wrench.force.is_finite() {
-        return Err("force is not finite".into());
-    }
-    if !w.wrench.torque.is_finite() {
-        return Err("torque is not finite".into());
-    }
-    Ok(())
+    stage.check_wrench(w).map_err(|e| e.to_string())
 }
 
 /// The free-run time rules of a wrench stamp: not later than the plant's
@@ -668,7 +663,7 @@ async fn lockstep_run(
                 return Ok(());
             }
         }
-        let wrench = match check_wrench(&wrench) {
+        let wrench = match check_wrench(stage, &wrench) {
             Ok(()) => {
                 last_good = Some(wrench.clone());
                 wrench
@@ -882,7 +877,7 @@ async fn free_run(
                     return Err(StartError::Ros(format!("{wrench_topic}: the subscription ended")));
                 };
                 match item {
-                    Ok((w, _)) => match check_wrench(&w).and_then(|()| {
+                    Ok((w, _)) => match check_wrench(stage, &w).and_then(|()| {
                         check_wrench_stamp(&mut wrench_guard, &w, stage.time_ns())
                     }) {
                         Ok(()) => {

@@ -310,7 +310,7 @@ async fn lockstep_waits_for_the_collector_when_asked() {
     assert!(err.contains("the collector is receiving"), "{err}");
 }
 
-/// Free-run: NaN wrenches are rejected with a log line, the plant keeps
+/// Free-run: NaN and absurd wrenches are rejected with a log line, the plant keeps
 /// stepping, and a good wrench afterwards lifts the fly.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn free_run_rejects_a_nan_wrench_and_flies_on() {
@@ -341,10 +341,18 @@ async fn free_run_rejects_a_nan_wrench_and_flies_on() {
         nan.wrench.force.x = f64::NAN;
         wrenches.async_publish(nan).await.unwrap();
     }
+    // Past the 2 s of the rate-limited log line: finite, but 10^303 times
+    // the weight, absurd, refused as well.
+    tokio::time::sleep(Duration::from_millis(2100)).await;
+    for _ in 0..5 {
+        let mut huge = wrench(0, 1.5);
+        huge.wrench.force.z = 1e300;
+        wrenches.async_publish(huge).await.unwrap();
+    }
     tokio::time::sleep(Duration::from_millis(200)).await;
     let (t1, phase) = next(&mut states, 5.0).await.unwrap();
     assert!(t1 > t0, "time runs on");
-    assert_eq!(phase, "grounded", "NaN wrenches are not applied");
+    assert_eq!(phase, "grounded", "NaN and absurd wrenches are not applied");
     for _ in 0..5 {
         wrenches.async_publish(wrench(0, 1.5)).await.unwrap();
     }
@@ -364,4 +372,5 @@ async fn free_run_rejects_a_nan_wrench_and_flies_on() {
             .unwrap();
     assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("force is not finite"), "{err}");
+    assert!(err.contains("wrench |force| = inf is absurd"), "{err}");
 }
