@@ -775,24 +775,27 @@ async fn run_graph(
     let failure: Option<anyhow::Error> = loop {
         tokio::select! {
             m = inputs.next() => match m {
-                Some(m) => {
-                    got.take(m);
-                    let late = debug.get_publisher_count(&node) > 0
-                        && cycle.get_publisher_count(&node) > 0;
-                    if !start_sent && got.receiving(late) {
-                        let m = LockstepProgress {
-                            header: Header::new(Time::ZERO, "haltere_fly_graph"),
-                            inputs: 0,
-                            outputs: 0,
-                        };
-                        start_sent = start_signal.async_publish(m).await.is_ok();
-                        bar.set_message(format!("domain {domain}: flying"));
-                    }
-                }
+                Some(m) => got.take(m),
                 None => break Some(anyhow!("the collector's subscriptions closed")),
             },
             _ = tick.tick() => {
                 bar.set_position((got.latest_ns as f64 * 1e-6) as u64);
+                // On the tick, not on a message: the last condition may be
+                // a writer's match, which no message announces.
+                if !start_sent
+                    && got.receiving(
+                        debug.get_publisher_count(&node) > 0
+                            && cycle.get_publisher_count(&node) > 0,
+                    )
+                {
+                    let m = LockstepProgress {
+                        header: Header::new(Time::ZERO, "haltere_fly_graph"),
+                        inputs: 0,
+                        outputs: 0,
+                    };
+                    start_sent = start_signal.async_publish(m).await.is_ok();
+                    bar.set_message(format!("domain {domain}: flying"));
+                }
                 if supervise::stop_requested() {
                     break Some(anyhow!("interrupted"));
                 }
