@@ -33,13 +33,6 @@ use proptest::test_runner::Config;
 const HOUR_NS: i64 = 3_600_000_000_000;
 const GAP_NS: i64 = 1_000_000_000;
 
-fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(256)
-}
-
 /// 0.2 s at 1 kHz: climbing at 0.5 m/s and turning at 1 rad/s from the start.
 fn clean(scenario: &Scenario) -> Vec<Odometry> {
     (0..200)
@@ -148,7 +141,6 @@ fn hostile_odometry_is_refused_and_changes_nothing() {
         good.len() - 1,
     );
     let config = Config {
-        cases: cases(),
         failure_persistence: None,
         ..Config::default()
     };

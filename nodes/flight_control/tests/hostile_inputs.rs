@@ -43,13 +43,6 @@ const HOUR_NS: i64 = 3_600_000_000_000;
 const GAP_NS: i64 = 1_000_000_000;
 const TICKS: i64 = 150;
 
-fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(256)
-}
-
 /// The valid inputs of one tick.
 #[derive(Debug, Clone)]
 struct Tick {
@@ -269,7 +262,6 @@ fn hostile_inputs_are_refused_and_change_nothing() {
         good.len() - 1,
     );
     let config = Config {
-        cases: cases(),
         failure_persistence: None,
         ..Config::default()
     };

@@ -28,13 +28,6 @@ use haltere_msgs::{Header, Time, Vector3, Wrench, WrenchStamped};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
-fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(256)
-}
-
 /// 300 wrenches (body FLU): 2 % more lift than the weight, a little forward
 /// force and a slowly varying yaw and roll torque.
 fn clean(weight_n: f64) -> Vec<WrenchStamped> {
@@ -106,7 +99,6 @@ fn hostile_wrenches_are_refused_and_change_nothing() {
         good.len(),
     );
     let config = Config {
-        cases: cases(),
         failure_persistence: None,
         ..Config::default()
     };

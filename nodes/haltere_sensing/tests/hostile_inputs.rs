@@ -26,13 +26,6 @@ const HOUR_NS: i64 = 3_600_000_000_000;
 /// repeat, a jump beyond it a candidate new base.
 const GAP_NS: i64 = 1_000_000_000;
 
-fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(256)
-}
-
 /// 0.1 s of time-varying FLU rates at 1 kHz (as in the decoding tests).
 fn clean() -> Vec<Imu> {
     (0..=100)
@@ -124,7 +117,6 @@ fn hostile_imus_are_refused_and_change_nothing() {
         good.len() - 1,
     );
     let config = Config {
-        cases: cases(),
         failure_persistence: None,
         ..Config::default()
     };

@@ -34,13 +34,6 @@ use rate_decoding::{calibrate, CalibrationSpec, DecoderKind};
 const HOUR_NS: i64 = 3_600_000_000_000;
 const GAP_NS: i64 = 1_000_000_000;
 
-fn cases() -> u32 {
-    std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|s| s.trim().parse().ok())
-        .unwrap_or(256)
-}
-
 /// The afferents of 0.1 s of time-varying FLU rates at 1 kHz (right, left).
 fn clean(haltere: HaltereParams, campaniform: CampaniformParams) -> Vec<HaltereAfferents> {
     let mut sensing = SensingStage::new(SensingParams {
@@ -223,7 +216,6 @@ fn hostile_afferents_are_refused_and_change_nothing() {
         good.len() - 2,
     );
     let config = Config {
-        cases: cases(),
         failure_persistence: None,
         ..Config::default()
     };
