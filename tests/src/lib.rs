@@ -252,10 +252,12 @@ pub struct GyroOut {
 /// The Imu samples an rclpy peer reports as sent (`"sent": [{"stamp_ns",
 /// "w": [x, y, z]}…]`, FLU rad/s) as the embedded pipeline takes them.
 pub fn sent_rates(report: &serde_json::Value) -> Vec<(i64, [f64; 3])> {
-    report["sent"]
-        .as_array()
-        .expect("a \"sent\" list")
-        .iter()
+    stamped_rates(report["sent"].as_array().expect("a \"sent\" list"))
+}
+
+/// `(stamp_ns, w)` of each `{"stamp_ns", "w": [x, y, z]}` of a peer's report.
+pub fn stamped_rates(list: &[serde_json::Value]) -> Vec<(i64, [f64; 3])> {
+    list.iter()
         .map(|s| {
             let w = s["w"].as_array().unwrap();
             (

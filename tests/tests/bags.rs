@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use haltere_system_tests::{embedded_gyro, prebuilt, python, venv_python, Graph};
+use haltere_system_tests::{embedded_gyro, prebuilt, python, sent_rates, venv_python, Graph};
 use serde_json::Value;
 
 fn tmp(name: &str) -> PathBuf {
@@ -77,22 +77,6 @@ fn vec3(v: &Value) -> [f64; 3] {
     ["x", "y", "z"].map(|k| v[k].as_f64().unwrap())
 }
 
-/// (stamp, w) of what the rclpy feeder sent.
-fn sent(feed: &Value) -> Vec<(i64, [f64; 3])> {
-    feed["sent"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| {
-            let w = s["w"].as_array().unwrap();
-            (
-                s["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|i| w[i].as_f64().unwrap()),
-            )
-        })
-        .collect()
-}
-
 /// Every recorded truth message equals the one sent with its stamp.
 fn check_truth(bag: &Value, sent: &[(i64, [f64; 3])]) -> usize {
     let recorded = bag["messages"]["/fly/imu/truth"].as_array().unwrap();
@@ -134,7 +118,7 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
     graph.stop();
     assert!(status.success(), "the rclpy peer failed: {status}");
     let feed: Value = serde_json::from_str(&std::fs::read_to_string(&feed_out).unwrap()).unwrap();
-    let sent = sent(&feed);
+    let sent = sent_rates(&feed);
 
     let v = read_bag_with_rosbags(&bag);
     for (topic, ty) in [
@@ -313,7 +297,7 @@ fn sigint_during_recording_leaves_a_readable_bag() {
     graph.stop();
     assert!(status.success(), "the rclpy peer failed: {status}");
     let fv: Value = serde_json::from_str(&std::fs::read_to_string(&feed_out).unwrap()).unwrap();
-    let sent = sent(&fv);
+    let sent = sent_rates(&fv);
 
     let meta = std::fs::read_to_string(bag.join("metadata.yaml")).expect("metadata.yaml written");
     let v = read_bag_with_rosbags(&bag);

@@ -7,7 +7,9 @@
 use std::process::Stdio;
 use std::time::Instant;
 
-use haltere_system_tests::{embedded_gyro_with, node_bin_dir, python, sent_rates, Graph, GyroOut};
+use haltere_system_tests::{
+    embedded_gyro_with, node_bin_dir, python, sent_rates, stamped_rates, Graph, GyroOut,
+};
 use rate_decoding::DecoderKind;
 use serde_json::Value;
 
@@ -275,16 +277,7 @@ fn feed_and_compare(
         first[0] > 0.0 && first[1] > 0.0 && first[2] < 0.0,
         "{first:?}"
     );
-    received
-        .iter()
-        .map(|r| {
-            let w = r["w"].as_array().unwrap();
-            (
-                r["stamp_ns"].as_i64().unwrap(),
-                [0, 1, 2].map(|k| w[k].as_f64().unwrap()),
-            )
-        })
-        .collect()
+    stamped_rates(received)
 }
 
 /// The received covariance is the embedded one (the measured error model
