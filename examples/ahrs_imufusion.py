@@ -74,6 +74,9 @@ def parse_args(argv=None):
                    help="Fusion acceleration rejection threshold, deg (documented typical value)")
     p.add_argument("--rejection-timeout", type=float, default=5.0,
                    help="Fusion acceleration recovery trigger timeout, s (documented typical value)")
+    p.add_argument("--sample-rate", type=float, default=IMU_RATE_HZ,
+                   help="Fusion sample_rate, Hz: must be the rate the AHRS is fed at (1 kHz here; "
+                        "Fusion's own default, 100 Hz, integrates every rate ten times over)")
     p.add_argument("--gyroscope-range", type=float, default=2000.0,
                    help="Fusion gyroscope range, deg/s (overrange restarts the AHRS)")
     p.add_argument("--startup", choices=["accelerometer", "fusion"], default="accelerometer",
@@ -85,8 +88,9 @@ def parse_args(argv=None):
                    help="MEMS gyro noise density, deg/s/sqrt(Hz) (BMI088)")
     p.add_argument("--mems-bias", type=float, default=0.5, help="MEMS gyro bias per axis, deg/s")
     p.add_argument("--mems-seed", type=int, default=1, help="seed of the MEMS noise")
-    p.add_argument("--reuse", action="store_true",
-                   help="reuse OUT/arena_N/ahrs_input.npz from an earlier run instead of flying")
+    p.add_argument("--reuse", metavar="DIR", default=None,
+                   help="do not fly: read DIR/arena_N/ahrs_input.npz, the recording of an earlier "
+                        "run with --out DIR (to try other AHRS settings on the same flights)")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG figures")
     p.add_argument("--timeout", type=float, default=300.0, help="longest wall time per flight, s")
     return p.parse_args(argv)
@@ -226,7 +230,7 @@ def align(data):
 
 def fusion_settings(args):
     return imufusion.AhrsSettings(
-        sample_rate=IMU_RATE_HZ,
+        sample_rate=args.sample_rate,
         convention=imufusion.CONVENTION_ENU,
         gain=args.gain,
         gyroscope_range=args.gyroscope_range,
@@ -361,7 +365,8 @@ def plot(seed, series, path):
 def table(results, total, args):
     lines = [
         f"imufusion AHRS, gain {args.gain}, acceleration rejection {args.acceleration_rejection} deg, "
-        f"rejection timeout {args.rejection_timeout} s, {IMU_RATE_HZ:.0f} Hz, start-up {args.startup}; "
+        f"rejection timeout {args.rejection_timeout} s, sample rate {args.sample_rate:.0f} Hz (fed at "
+        f"{IMU_RATE_HZ:.0f} Hz), start-up {args.startup}; "
         f"decoder {args.decoder}; MEMS {args.mems_density} deg/s/sqrt(Hz) + {args.mems_bias} deg/s",
         "",
         "| arena | flight (s) | gyro | roll RMS (deg) | pitch RMS (deg) | roll+pitch RMS (deg) | accel ignored |",
@@ -387,13 +392,15 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     results = []
     for seed in args.arenas:
-        arena_dir = out / f"arena_{seed}"
-        arena_dir.mkdir(exist_ok=True)
-        npz = arena_dir / "ahrs_input.npz"
-        if args.reuse and npz.exists():
+        if args.reuse is not None:
+            npz = Path(args.reuse) / f"arena_{seed}" / "ahrs_input.npz"
+            if not npz.exists():
+                raise SystemExit(f"--reuse: {npz} not found (fly arena {seed} with --out {args.reuse} first)")
             with np.load(npz) as f:
                 data = {k: f[k] for k in f.files}
         else:
+            arena_dir = out / f"arena_{seed}"
+            arena_dir.mkdir(exist_ok=True)
             data = collect(seed, args, arena_dir)
         res, series = analyse(seed, data, args)
         results.append(res)
@@ -405,7 +412,7 @@ def main(argv=None):
         n = sum(r["ahrs"][name]["count"] for r in results)
         total[name] = math.sqrt(ss / n)
     summary = {
-        "settings": {k: v for k, v in vars(args).items() if k not in ("reuse", "no_plot")},
+        "settings": {k: v for k, v in vars(args).items() if k != "no_plot"},
         "fusion_version": getattr(imufusion, "__version__", None),
         "arenas": results,
         "roll_pitch_rms_deg": total,
