@@ -26,7 +26,14 @@ fn imufusion_on_the_haltere_gyro_tracks_roll_and_pitch_within_1_5_times_the_mems
         .arg("120")
         .arg(python)
         .arg(repo_root().join("examples/ahrs_imufusion.py"))
-        .args(["--arenas", "7", "--domain-id", "200", "--no-plot", "--haltere"])
+        .args([
+            "--arenas",
+            "7",
+            "--domain-id",
+            "200",
+            "--no-plot",
+            "--haltere",
+        ])
         .arg(&haltere)
         .arg("--out")
         .arg(&out)
@@ -34,10 +41,11 @@ fn imufusion_on_the_haltere_gyro_tracks_roll_and_pitch_within_1_5_times_the_mems
         .stdin(Stdio::null())
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr);
+    let text =
+        String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{text}");
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(out.join("ahrs.json")).unwrap())
-        .unwrap();
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("ahrs.json")).unwrap()).unwrap();
     let arenas = v["arenas"].as_array().unwrap();
     assert_eq!(arenas.len(), 1, "{v}");
     let a = &arenas[0];
@@ -54,7 +62,10 @@ fn imufusion_on_the_haltere_gyro_tracks_roll_and_pitch_within_1_5_times_the_mems
         (flight_s * 1000.0).round() as u64 + 1
     );
     let cycles = f(&a["haltere_samples"]);
-    assert!((cycles - flight_s * 150.0).abs() <= 3.0, "{cycles} cycles in {flight_s} s");
+    assert!(
+        (cycles - flight_s * 150.0).abs() <= 3.0,
+        "{cycles} cycles in {flight_s} s"
+    );
     // Saccades: banked turns whose specific force is far from gravity, so
     // acceleration rejection matters (docs/ahrs.md).
     let roll = a["true_roll_range_deg"].as_array().unwrap();
@@ -63,7 +74,9 @@ fn imufusion_on_the_haltere_gyro_tracks_roll_and_pitch_within_1_5_times_the_mems
 
     let err = |g: &str| f(&a["ahrs"][g]["roll_pitch_rms_deg"]);
     let (haltere_err, truth_err, mems_err) = (err("haltere"), err("truth"), err("mems"));
-    eprintln!("roll/pitch RMS: haltere {haltere_err:.3}°, truth {truth_err:.3}°, MEMS {mems_err:.3}°");
+    eprintln!(
+        "roll/pitch RMS: haltere {haltere_err:.3}°, truth {truth_err:.3}°, MEMS {mems_err:.3}°"
+    );
     // The truth gyro leaves only the accelerometer's accepted part (< 10° off
     // gravity, low-passed by the gain): a wrong frame, sign, unit or sample
     // rate costs tens of degrees (measured: 0.5°).
