@@ -149,6 +149,8 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
     let expected = embedded_gyro(&sent);
     let gyro = v["messages"]["/haltere/imu"].as_array().unwrap();
     assert!(gyro.len() >= 90, "{} /haltere/imu recorded", gyro.len());
+    assert!(received.len() >= 90, "rclpy received {}", received.len());
+    let mut compared = 0;
     for m in gyro {
         let t = stamp_ns(m);
         let w = vec3(&m["angular_velocity"]);
@@ -160,6 +162,7 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
                 .map(|x| x.as_f64().unwrap())
                 .collect();
             assert_eq!(w.to_vec(), rw, "stamp {t}: bag vs rclpy");
+            compared += 1;
         }
         let e = expected
             .iter()
@@ -170,6 +173,13 @@ fn recorded_gyro_graph_bag_reads_back_with_rosbags() {
         }
         assert_eq!(m["orientation_covariance"][0].as_f64(), Some(-1.0));
     }
+    // The recorder runs before and after the rclpy peer: (nearly) every
+    // message rclpy received is in the bag, and was compared above.
+    assert!(
+        compared * 100 >= received.len() * 95,
+        "{compared} of the {} messages rclpy received are in the bag",
+        received.len()
+    );
     for side in ["left", "right"] {
         let aff = v["messages"][format!("/haltere/{side}/afferents")]
             .as_array()

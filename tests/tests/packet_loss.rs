@@ -269,6 +269,19 @@ fn gyro_cycles(domain: u16, sensing: &[&str], loss: Option<&str>, mode: Afferent
     graph.stop();
     assert!(status.success(), "the rclpy peer failed: {status}");
     let log = |node: &str| std::fs::read_to_string(logs.join(format!("{node}.log"))).unwrap();
+    // The receive-loss hook announces itself once per process: on in both
+    // nodes when asked for, off otherwise.
+    for node in ["haltere_sensing", "rate_decoding"] {
+        let on = log(node).contains("TEST-ONLY receive loss");
+        assert_eq!(on, loss.is_some(), "{node}: loss {loss:?}:\n{}", log(node));
+        if let Some(p) = loss {
+            assert!(
+                log(node).contains(&format!("TEST-ONLY receive loss {p} ")),
+                "{node}: {}",
+                log(node)
+            );
+        }
+    }
     Cycles {
         published: count_in(
             &log("haltere_sensing"),

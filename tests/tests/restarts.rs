@@ -314,6 +314,12 @@ fn each_node_killed_in_free_run_is_respawned_and_the_graph_recovers() {
         })
         .unwrap_or_else(|| panic!("the graph did not settle after {node}:\n{}", launch.text()));
     }
+    // The last kill's lease runs out after the graph settled: wait for it
+    // (3 s lease + 0.6 s check period, with a margin) before stopping, so
+    // that every kill can be seen to leave the graph.
+    let _ = wait_for(Duration::from_secs(8), || {
+        (lease_detections(&events(&ev_path), &kills).len() == kills.len()).then_some(())
+    });
     // Every node is still up (launch stops the graph when one gives up).
     assert!(
         launch.exited().is_none(),
@@ -335,7 +341,12 @@ fn each_node_killed_in_free_run_is_respawned_and_the_graph_recovers() {
     }
     // The lease is 3 s, checked every 0.6 s by RustDDS (Fast DDS has its own
     // check period); the watcher polls every 50 ms.
-    assert!(!lease.is_empty(), "no lease expiry seen");
+    assert_eq!(kills.len(), 5);
+    assert_eq!(
+        lease.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+        kills.iter().map(|(n, _)| *n).collect::<Vec<_>>(),
+        "a lease expiry for every kill"
+    );
     for (node, s) in &lease {
         assert!(
             (2.5..6.0).contains(s),

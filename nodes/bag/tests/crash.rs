@@ -182,11 +182,14 @@ fn python_read(dirs: &[PathBuf]) -> Vec<Value> {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    if dirs.len() == 1 {
+    let all = if dirs.len() == 1 {
         vec![v]
     } else {
         v.as_array().unwrap().clone()
-    }
+    };
+    assert!(!dirs.is_empty());
+    assert_eq!(all.len(), dirs.len(), "one reading per bag");
+    all
 }
 
 fn metadata(dir: &Path) -> MetadataFile {

@@ -228,14 +228,14 @@ mod tests {
         assert_eq!(nav.header.stamp.as_nanos(), 1_000_000);
         let d = nav.direction.to_world_ned();
         let to_target = sc.target.ned() - start;
-        if nav.active {
-            assert!(d.norm() > 0.99 && d.norm() < 1.01);
-            // Horizontal part points towards the target (no obstacles).
-            let h = V3::new(to_target.x, to_target.y, 0.0).normalize();
-            assert!(V3::new(d.x, d.y, 0.0).normalize().dot(&h) > 0.99, "{d:?}");
-            // Twist: forward part = v · (d · heading north).
-            assert!((twist.linear.x - d.x).abs() < 1e-12);
-        }
+        // Half a metre up, in an arena without obstacles, the brain is active.
+        assert!(nav.active, "{nav:?}");
+        assert!(d.norm() > 0.99 && d.norm() < 1.01);
+        // Horizontal part points towards the target (no obstacles).
+        let h = V3::new(to_target.x, to_target.y, 0.0).normalize();
+        assert!(V3::new(d.x, d.y, 0.0).normalize().dot(&h) > 0.99, "{d:?}");
+        // Twist: forward part = v · (d · heading north).
+        assert!((twist.linear.x - d.x).abs() < 1e-12);
     }
 
     #[test]

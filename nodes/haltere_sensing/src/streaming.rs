@@ -551,6 +551,7 @@ mod tests {
         );
         // Held: identical to a constant w0 over the gap.
         let mut direct = HalterePair::new(params()).unwrap();
+        assert_eq!(last.len(), 2000, "one output per held step");
         for o in &last {
             assert_eq!(o.end, direct.step_constant(&w0));
         }

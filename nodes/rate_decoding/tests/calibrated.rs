@@ -215,8 +215,13 @@ fn no_spikes_decode_to_zero() {
             false,
         )
         .unwrap();
+        // Eight stroke periods close at least seven cycles.
+        assert!(r.cycles.len() >= 7, "{} cycles", r.cycles.len());
         for c in &r.cycles {
-            assert_eq!(c.sides[0].raw, [0.0, 0.0]);
+            assert_eq!(c.sides.len(), 2);
+            for side in &c.sides {
+                assert_eq!(side.raw, [0.0, 0.0], "{w:?}");
+            }
             assert_eq!(c.body, [0.0; 3], "{w:?}");
         }
     }
@@ -282,7 +287,10 @@ fn calibration_file_reloads_and_recomputation_matches_it_within_1e_9() {
         for s in 0..2 {
             assert_eq!(a.sides[s].omega1, b.sides[s].omega1);
             assert_eq!(a.sides[s].features.len(), b.sides[s].features.len());
+            assert!(!a.sides[s].features.is_empty());
             for (x, y) in a.sides[s].features.iter().zip(&b.sides[s].features) {
+                assert_eq!(x.len(), y.len(), "side {s}");
+                assert!(!x.is_empty(), "side {s}");
                 for m in 0..x.len() {
                     assert!((x[m] - y[m]).abs() <= 1e-9, "side {s}: {x:?} vs {y:?}");
                 }
@@ -302,6 +310,8 @@ fn calibration_file_reloads_and_recomputation_matches_it_within_1e_9() {
     };
     let (x, y) = (run_with(&loaded), run_with(cal));
     assert_eq!(x.len(), y.len());
+    // 0.05 s at the 200 Hz beat: 10 stroke cycles, the last may stay open.
+    assert!(x.len() >= 9, "{} cycles", x.len());
     for (a, b) in x.iter().zip(&y) {
         for k in 0..3 {
             assert!((a.body[k] - b.body[k]).abs() <= 1e-9, "{a:?} vs {b:?}");

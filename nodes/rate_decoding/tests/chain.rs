@@ -130,6 +130,11 @@ fn mirror_symmetry_of_the_spike_trains() {
             w[axis] = a;
             let [_, l_plus] = spike_trains(w);
             let [r_minus, _] = spike_trains(-w);
+            assert_eq!(l_plus.len(), 4000);
+            assert!(
+                l_plus.iter().sum::<u32>() > 0,
+                "axis {axis}, rate {a}: no spikes"
+            );
             assert_eq!(l_plus, r_minus, "axis {axis}, rate {a}");
         }
     }

@@ -149,7 +149,10 @@ fn the_imu_covariance_follows_the_model_and_the_parameter_overrides_it() {
         }
     }
     let mut fixed = stage(DecoderKind::Calibrated, 0.0125, [0.0; 3]);
-    for c in &feed(&mut fixed, w, 60)[1..] {
+    let out = feed(&mut fixed, w, 60);
+    // 60 ms at the 200 Hz beat: 12 stroke cycles, the first and last may stay open.
+    assert!(out.len() >= 10, "{}", out.len());
+    for c in &out[1..] {
         assert_eq!(diag(&c.imu.angular_velocity_covariance), [0.0125; 3]);
     }
 }
@@ -166,6 +169,8 @@ fn cycles_beyond_full_scale_are_flagged_raised_and_counted() {
         window.status(&s, 0.0);
         // Roll at twice its range.
         let out = feed(&mut s, [2.0 * fs[0], 0.0, 0.0], 100);
+        // 100 ms at the 200 Hz beat: 20 stroke cycles, at most two left open.
+        assert!(out.len() >= 18, "{}: {}", kind.name(), out.len());
         let late = &out[3..];
         assert!(late.iter().all(|c| c.saturated), "{}", kind.name());
         for c in late {
@@ -184,6 +189,7 @@ fn cycles_beyond_full_scale_are_flagged_raised_and_counted() {
         // Inside the range (a fresh sensing start: the decoder restarts).
         s.reset();
         let out = feed(&mut s, [0.3 * fs[0], 0.2 * fs[1], -0.3 * fs[2]], 100);
+        assert!(out.len() >= 18, "{}: {}", kind.name(), out.len());
         assert!(out.iter().all(|c| !c.saturated), "{}", kind.name());
         let status = window.status(&s, 2.0);
         assert_eq!(status.level, DiagnosticStatus::OK, "{status:?}");
@@ -233,7 +239,11 @@ fn the_mounting_rotation_turns_rates_and_covariance_into_the_robot_frame() {
         w,
         80,
     );
+    // 80 ms at the 200 Hz beat: 16 stroke cycles, at most two left open.
+    assert!(base.len() >= 14, "{}", base.len());
     assert_eq!(base.len(), yawed.len());
+    assert_eq!(base.len(), rolled.len());
+    assert_eq!(base.len(), general.len());
     for (((b, y), r), g) in base.iter().zip(&yawed).zip(&rolled).zip(&general) {
         let (bw, yw, rw) = (
             &b.imu.angular_velocity,
