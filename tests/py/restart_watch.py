@@ -34,6 +34,8 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 
 TOPICS = ["/fly/odom", "/fly/cmd_vel", "/fly/wrench", "/haltere/imu", "/fly/state"]
+# Counted only (haltere_sensing's output, for its lease).
+COUNTED = TOPICS + ["/haltere/right/afferents"]
 
 
 def stamp_ns(s):
@@ -96,7 +98,7 @@ def main():
     node.create_subscription(DiagnosticStatus, "/fly/state", on_state, 100)
 
     def counts():
-        c = {t: node.count_publishers(t) for t in TOPICS}
+        c = {t: node.count_publishers(t) for t in COUNTED}
         out.write(json.dumps({"topic": "count", "wall": time.time(), "counts": c}) + "\n")
 
     node.create_timer(0.05, counts)

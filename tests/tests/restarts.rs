@@ -361,11 +361,15 @@ fn each_node_killed_in_free_run_is_respawned_and_the_graph_recovers() {
     );
 }
 
-/// For each node killed at `kills[i].1` (wall s): the publisher count of
-/// its output topic went up to 2 with the restarted node and came back to 1
-/// when the dead one's lease expired. The count comes from Fast DDS
-/// (rclpy), which applies the lease the dead RustDDS participant announced
-/// (3 s); RustDDS peers apply the same. Returns (node, s from the kill).
+/// For each node killed at `kills[i].1` (wall s): when the publisher count
+/// of its output topic first went down after the kill. SIGKILL leaves no
+/// time for a goodbye, so the dead writer stays in the graph until its
+/// participant's lease expires; the count then drops from 2 to 1 when the
+/// restarted node was already matched (0.2 s respawn delays), or from 1 to
+/// 0 when it was not yet (flight_control's 2.5 s delay plus its start-up
+/// can outlast the lease). The count comes from Fast DDS (rclpy), which
+/// applies the lease the dead RustDDS participant announced (3 s); RustDDS
+/// peers apply the same. Returns (node, s from the kill).
 fn lease_detections(ev: &[Value], kills: &[(&str, f64)]) -> Vec<(String, f64)> {
     let counts: Vec<(f64, &Value)> = ev
         .iter()
@@ -374,18 +378,29 @@ fn lease_detections(ev: &[Value], kills: &[(&str, f64)]) -> Vec<(String, f64)> {
         .collect();
     let mut out = Vec::new();
     for &(node, killed) in kills {
-        let topic = output_topic(node);
-        let Some(two) = counts
+        // haltere_sensing's own writers: its afferents (/haltere/imu is
+        // rate_decoding's).
+        let topic = match node {
+            "haltere_sensing" => "/haltere/right/afferents",
+            _ => output_topic(node),
+        };
+        let count = |c: &Value| c[topic].as_i64();
+        // The count when the kill happened: the live node's writer.
+        let Some(mut prev) = counts
             .iter()
-            .position(|(w, c)| *w > killed && c[topic].as_i64() == Some(2))
+            .rev()
+            .find(|(w, _)| *w <= killed)
+            .and_then(|(_, c)| count(c))
         else {
             continue;
         };
-        if let Some((t1, _)) = counts[two..]
-            .iter()
-            .find(|(_, c)| c[topic].as_i64() == Some(1))
-        {
-            out.push((node.to_owned(), t1 - killed));
+        for (w, c) in counts.iter().filter(|(w, _)| *w > killed) {
+            let Some(n) = count(c) else { continue };
+            if n < prev {
+                out.push((node.to_owned(), w - killed));
+                break;
+            }
+            prev = n;
         }
     }
     out
