@@ -6,3 +6,5 @@ behaviour:
   obstacle_threshold_per_s: 1.5
   g_obs_s: 4.0
   g1: 3.0
+saccade:
+  hold_time_s: 0.25

@@ -54,11 +54,11 @@ pub struct BehaviourParams {
     /// G_alt/2 = 1 per metre of error).
     pub g_alt_per_m: f64,
     /// `K_threshold` of (5-8): angular growth rate `V_perp/R` at which
-    /// avoidance is half active, 1/s. Not given; 3.5 /s, fitted
+    /// avoidance is half active, 1/s. Not given; 5.8 /s, fitted
     /// (docs/chapter5.md, "The gain fit"): at 2 m/s the response is half on
-    /// 0.57 m from the surface. The first guess was 1.5 /s.
+    /// 0.34 m from the surface. The first guess was 1.5 /s.
     pub obstacle_threshold_per_s: f64,
-    /// `G_obs` of (5-8), s. Not given; 2 s, fitted (first guess 4 s).
+    /// `G_obs` of (5-8), s. Not given; 1.2 s, fitted (first guess 4 s).
     pub g_obs_s: f64,
     /// Number of nearest obstacles whose responses are summed (§5.2.1.3: 3).
     pub nearest_obstacles: usize,
@@ -67,7 +67,7 @@ pub struct BehaviourParams {
     /// Gain of the σ_sr sigmoid, 1/m: `σ_sr = 1/(1+exp(G_sr (R − R_opt)))`.
     /// Not given; 8 /m.
     pub g_sr_per_m: f64,
-    /// `G1` of (5-14), weight of obstacle avoidance. Not given; 1.5,
+    /// `G1` of (5-14), weight of obstacle avoidance. Not given; 1.85,
     /// fitted (first guess 3; with 3 the summed avoidance of two cylinders
     /// either side swings the direction by ~100° at every step of the
     /// heading, the dithering of docs/chapter5.md).
@@ -87,12 +87,12 @@ impl Default for BehaviourParams {
             takeoff_activation: 0.5,
             desired_altitude_m: 1.0,
             g_alt_per_m: 2.0,
-            obstacle_threshold_per_s: 3.5,
-            g_obs_s: 2.0,
+            obstacle_threshold_per_s: 5.8,
+            g_obs_s: 1.2,
             nearest_obstacles: 3,
             optical_range_m: 1.5,
             g_sr_per_m: 8.0,
-            g1: 1.5,
+            g1: 1.85,
             g2: 1.0,
             g3: 3.0,
         }
@@ -494,14 +494,16 @@ mod tests {
         // On the ground: climbs as well.
         let out = b.step(&s, &Vector3::new(1.0, 5.0, 0.0), &Vector3::zeros());
         assert!(out.direction.z < -0.3 && out.direction.x > 0.3);
-        // An obstacle right ahead while flying fast at it: the composite turns back.
+        // An obstacle right ahead while flying fast at it (4 m/s, 0.3 m from
+        // the surface: V/R ≈ 13 /s, well above K_threshold): the composite
+        // turns back.
         s.obstacles.push(Cylinder {
             x_m: 2.5,
             y_m: 5.1,
             radius_m: 0.2,
         });
-        let out = b.step(&s, &fly, &Vector3::new(2.0, 0.0, 0.0));
-        assert!(out.sigma_obs_sum > 0.99);
+        let out = b.step(&s, &fly, &Vector3::new(4.0, 0.0, 0.0));
+        assert!(out.sigma_obs_sum > 0.99, "{}", out.sigma_obs_sum);
         assert!(out.direction.x < 0.0);
         // Far from the target: not activated.
         let mut b = Brain::new(BehaviourParams::default()).unwrap();

@@ -81,6 +81,8 @@ pub struct SaccadeParams {
     /// Roll used to resolve the turn torques.
     pub roll_source: RollSource,
     /// How long the avoidance direction is held after the response, s.
+    /// Not given; 0.16 s, fitted with the behaviour gains (docs/chapter5.md,
+    /// "The gain fit"; first guess 0.25 s).
     pub hold_time_s: f64,
     /// `Σσ_obs` above which the avoidance direction is latched.
     pub hold_activation: f64,
@@ -96,7 +98,7 @@ impl Default for SaccadeParams {
             bank_gain: 1.0,
             max_bank_deg: 45.0,
             roll_source: RollSource::Actual,
-            hold_time_s: 0.25,
+            hold_time_s: 0.16,
             hold_activation: 0.5,
             motor_program: MotorProgramParams::default(),
         }
@@ -246,6 +248,7 @@ pub fn body_model(species: &Species, d: &DerivedParams, p: &MotorProgramParams) 
         rate_gain_n_m_per_rad_s: kd,
         drag_n_m_per_rad2_s2: c,
         muscle_time_constant_s: p.muscle_time_constant_s,
+        feedback_delay_s: p.feedback_delay_s,
     };
     let (i, tm, kd, c) = (
         &species.inertia,

@@ -100,6 +100,10 @@ pub struct MotorProgramParams {
     /// Muscle lag τ of the internal model, s (§5.3.3: one stroke period,
     /// 1/150 s; the plant's own).
     pub muscle_time_constant_s: f64,
+    /// Delay δ of the rate feedback in the internal model, s. The haltere
+    /// decoders publish one cycle-mean rate per stroke, so the damping acts on
+    /// a rate about one stroke old (1/150 s); 0 models a rate gyro without lag.
+    pub feedback_delay_s: f64,
 }
 
 impl Default for MotorProgramParams {
@@ -114,6 +118,7 @@ impl Default for MotorProgramParams {
             pitch_per_yaw: 0.2,
             feedback_gain: 1.0,
             muscle_time_constant_s: 1.0 / 150.0,
+            feedback_delay_s: 1.0 / 150.0,
         }
     }
 }
@@ -139,6 +144,7 @@ impl MotorProgramParams {
             ("pitch_per_yaw", self.pitch_per_yaw),
             ("feedback_gain", self.feedback_gain),
             ("muscle_time_constant_s", self.muscle_time_constant_s),
+            ("feedback_delay_s", self.feedback_delay_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(FieldError::new(
@@ -170,6 +176,8 @@ pub struct AxisModel {
     pub drag_n_m_per_rad2_s2: f64,
     /// Muscle lag τ, s.
     pub muscle_time_constant_s: f64,
+    /// Delay δ of the rate the damping acts on, s.
+    pub feedback_delay_s: f64,
 }
 
 /// Step of the internal model, s.
@@ -212,9 +220,50 @@ impl AxisPlan {
     }
 }
 
+/// The rates of the last `n` model steps: what a delayed feedback sees.
+struct DelayLine {
+    buf: std::collections::VecDeque<f64>,
+    n: usize,
+    sum: f64,
+}
+
+impl DelayLine {
+    fn new(n: usize) -> Self {
+        Self {
+            buf: std::collections::VecDeque::with_capacity(n + 1),
+            n,
+            sum: 0.0,
+        }
+    }
+
+    /// Stores `w` and returns the rate `n` steps ago (0 before the start).
+    fn push(&mut self, w: f64) -> f64 {
+        if self.n == 0 {
+            return w;
+        }
+        self.buf.push_back(w);
+        self.sum += w;
+        if self.buf.len() > self.n {
+            let old = self.buf.pop_front().unwrap_or(0.0);
+            self.sum -= old;
+            old
+        } else {
+            0.0
+        }
+    }
+
+    /// `∫ω dt` over the rates still in the line.
+    fn integral(&self, dt: f64) -> f64 {
+        self.sum * dt
+    }
+}
+
 impl AxisModel {
     /// The model run with acceleration for `t1`: the braking time and the
-    /// angle turned (module docs).
+    /// angle turned (module docs). The damping acts on the rate `δ` ago,
+    /// `−K_d ω(t − δ)`; braking ends when the angular momentum still to come
+    /// from the lagged muscle torque and from the damping of the last `δ`
+    /// brings the rate to zero: `J ω + T τ − K_d ∫ω dt|_{t−δ..t} ≤ 0`.
     pub fn run(&self, t1: f64, drive: f64) -> AxisPlan {
         let (j, tm, kd, c, tau) = (
             self.inertia_kg_m2,
@@ -224,6 +273,7 @@ impl AxisModel {
             self.muscle_time_constant_s,
         );
         let dt = MODEL_DT_S;
+        let mut past = DelayLine::new((self.feedback_delay_s / dt).round() as usize);
         let (mut w, mut a, mut torque) = (0.0f64, 0.0f64, 0.0f64);
         let mut brake_end: Option<f64> = None;
         let mut t = 0.0;
@@ -231,7 +281,7 @@ impl AxisModel {
             let u = if t < t1 {
                 1.0
             } else if brake_end.is_none() {
-                if w + torque * tau / j <= 0.0 {
+                if j * w + torque * tau - kd * past.integral(dt) <= 0.0 {
                     brake_end = Some(t);
                     0.0
                 } else {
@@ -240,7 +290,8 @@ impl AxisModel {
             } else {
                 0.0
             };
-            let cmd = tm * ((u * drive * tm - kd * w) / tm).tanh();
+            let w_fb = past.push(w);
+            let cmd = tm * ((u * drive * tm - kd * w_fb) / tm).tanh();
             if tau > 0.0 {
                 torque += dt * (cmd - torque) / tau;
             } else {
@@ -250,7 +301,7 @@ impl AxisModel {
             a += dt * w;
             t += dt;
             if let Some(e) = brake_end {
-                if w <= 0.0 || t > e + 5.0 * tau + 0.01 {
+                if w <= 0.0 || t > e + 5.0 * tau + self.feedback_delay_s + 0.01 {
                     break;
                 }
             }
@@ -357,6 +408,7 @@ mod tests {
             rate_gain_n_m_per_rad_s: 2.0 * 0.5 * wn * j,
             drag_n_m_per_rad2_s2: 7.56e-10,
             muscle_time_constant_s: 1.0 / 150.0,
+            feedback_delay_s: 0.0,
         }
     }
 

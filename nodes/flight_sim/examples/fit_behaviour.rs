@@ -6,6 +6,7 @@
 //! cargo run --release -p flight_sim --example fit_behaviour -- diagnose SEED [preset]
 //! cargo run --release -p flight_sim --example fit_behaviour -- grid ARENAS FIRST_SEED
 //! cargo run --release -p flight_sim --example fit_behaviour -- refine ARENAS FIRST_SEED
+//! cargo run --release -p flight_sim --example fit_behaviour -- search CANDIDATES ARENAS FIRST_SEED
 //! cargo run --release -p flight_sim --example fit_behaviour -- eval ARENAS FIRST_SEED
 //! ```
 //!
@@ -18,6 +19,11 @@
 //!   dithering, the objective `J = 10 (1 − success) + 5 dithering + 0.1 T̄`
 //!   (T̄ the mean time to target, s), and a bootstrap over the arenas
 //!   (200 resamples) of which candidate minimises `J`.
+//! * `search`: random candidates (fixed seed) in G1 ∈ [0.8, 2.5],
+//!   K_threshold ∈ [2, 6] /s, G_obs ∈ [1, 3] s and the avoidance hold
+//!   ∈ [0, 0.4] s, each flown on the training arenas with both saccade
+//!   modes (the same gains serve both); the objective is the sum of `J`
+//!   over the two modes, with the bootstrap as in `grid`.
 //! * `eval`: the defaults and the `first-guess` preset on held-out arenas,
 //!   with implicit and motor-program saccades.
 
@@ -51,7 +57,7 @@ fn config(c: &Candidate, mode: SaccadeMode) -> SimConfig {
 fn first_guess() -> Candidate {
     Candidate {
         behaviour: BehaviourParams::first_guess(),
-        hold_time_s: SaccadeParams::default().hold_time_s,
+        hold_time_s: 0.25,
     }
 }
 
@@ -120,6 +126,111 @@ fn grid(refine: bool) -> Vec<(String, Candidate)> {
         }
     }
     out
+}
+
+type Rows = Vec<(String, f64, Vec<(bool, bool, f64)>)>;
+
+/// xorshift64 with a fixed seed (the fit is reproducible).
+fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}
+
+/// `n` random candidates flown with both saccade modes; rows hold the
+/// implicit flights then the motor-program flights of each candidate.
+fn search(n: usize, arenas: usize, seed: u64) -> Rows {
+    let mut next = xorshift(0xD1B5_4A32_D192_ED03);
+    let mut uniform =
+        |lo: f64, hi: f64| lo + (hi - lo) * (next() >> 11) as f64 / (1u64 << 53) as f64;
+    let mut rows = Vec::new();
+    for k in 0..n {
+        let mut b = BehaviourParams::default();
+        let c = if k == 0 {
+            defaults()
+        } else {
+            b.g1 = uniform(0.8, 2.5);
+            b.obstacle_threshold_per_s = uniform(2.0, 6.0);
+            b.g_obs_s = uniform(1.0, 3.0);
+            Candidate {
+                behaviour: b,
+                hold_time_s: uniform(0.0, 0.4),
+            }
+        };
+        let mut r = per_arena(&c, arenas, seed, SaccadeMode::Implicit);
+        r.extend(per_arena(&c, arenas, seed, SaccadeMode::MotorProgram));
+        let all: Vec<usize> = (0..r.len()).collect();
+        let j = modes_j(&r, &all, arenas);
+        let name = format!(
+            "G1={:.2} K_thr={:.2} G_obs={:.2} hold={:.2}",
+            c.behaviour.g1,
+            c.behaviour.obstacle_threshold_per_s,
+            c.behaviour.g_obs_s,
+            c.hold_time_s
+        );
+        let dith = r.iter().filter(|x| x.1).count();
+        let succ = r.iter().filter(|x| x.0).count();
+        println!(
+            "{k:3} {name:44} J {j:6.3}  success {succ}/{}  dithering {dith}/{}",
+            r.len(),
+            r.len()
+        );
+        rows.push((name, j, r));
+    }
+    rows
+}
+
+/// The best ten by `J`, with a bootstrap over the arenas (200 resamples) of
+/// which candidate minimises it.
+fn report(rows: &Rows, arenas: usize) {
+    // Bootstrap of the arg-min over the arenas (xorshift64, fixed seed).
+    let mut next = xorshift(0x9E37_79B9_7F4A_7C15);
+    let mut wins = vec![0usize; rows.len()];
+    for _ in 0..200 {
+        let picks: Vec<usize> = (0..arenas)
+            .map(|_| (next() % arenas as u64) as usize)
+            .collect();
+        // The same arenas in every mode a row holds.
+        let modes = rows[0].2.len() / arenas;
+        let idx: Vec<usize> = (0..modes)
+            .flat_map(|m| picks.iter().map(move |i| m * arenas + i))
+            .collect();
+        let best = rows
+            .iter()
+            .enumerate()
+            .map(|(k, (_, _, r))| (k, modes_j(r, &idx, arenas)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("candidates")
+            .0;
+        wins[best] += 1;
+    }
+    let mut order: Vec<usize> = (0..rows.len()).collect();
+    order.sort_by(|&a, &b| rows[a].1.total_cmp(&rows[b].1));
+    println!("\nbest ten by J (bootstrap: share of 200 resamples in which it is the best):");
+    for &k in order.iter().take(10) {
+        let (name, j, r) = &rows[k];
+        let s = Proportion::new(r.iter().filter(|x| x.0).count(), r.len());
+        let d = Proportion::new(r.iter().filter(|x| x.1).count(), r.len());
+        println!(
+            "{name:40}  J {j:6.3}  success {:.3} [{:.3}, {:.3}]  dithering {:.3} [{:.3}, {:.3}]  bootstrap {:.2}",
+            s.rate, s.ci95[0], s.ci95[1], d.rate, d.ci95[0], d.ci95[1],
+            wins[k] as f64 / 200.0
+        );
+    }
+}
+
+/// `J` summed over the saccade modes a row holds.
+fn modes_j(r: &[(bool, bool, f64)], idx: &[usize], arenas: usize) -> f64 {
+    let modes = r.len() / arenas;
+    (0..modes)
+        .map(|m| {
+            let sub: Vec<usize> = idx.iter().copied().filter(|i| i / arenas == m).collect();
+            objective(r, &sub)
+        })
+        .sum()
 }
 
 fn diagnose(seed: u64, c: &Candidate) {
@@ -191,43 +302,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 );
                 rows.push((name.clone(), j, r));
             }
-            // Bootstrap of the arg-min over the arenas (xorshift64, fixed seed).
-            let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
-            let mut next = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                state
-            };
-            let mut wins = vec![0usize; rows.len()];
-            for _ in 0..200 {
-                let idx: Vec<usize> = (0..arenas)
-                    .map(|_| (next() % arenas as u64) as usize)
-                    .collect();
-                let best = rows
-                    .iter()
-                    .enumerate()
-                    .map(|(k, (_, _, r))| (k, objective(r, &idx)))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .expect("candidates")
-                    .0;
-                wins[best] += 1;
-            }
-            let mut order: Vec<usize> = (0..rows.len()).collect();
-            order.sort_by(|&a, &b| rows[a].1.total_cmp(&rows[b].1));
-            println!(
-                "\nbest ten by J (bootstrap: share of 200 resamples in which it is the best):"
-            );
-            for &k in order.iter().take(10) {
-                let (name, j, r) = &rows[k];
-                let s = Proportion::new(r.iter().filter(|x| x.0).count(), r.len());
-                let d = Proportion::new(r.iter().filter(|x| x.1).count(), r.len());
-                println!(
-                    "{name:40}  J {j:6.3}  success {:.3} [{:.3}, {:.3}]  dithering {:.3} [{:.3}, {:.3}]  bootstrap {:.2}",
-                    s.rate, s.ci95[0], s.ci95[1], d.rate, d.ci95[0], d.ci95[1],
-                    wins[k] as f64 / 200.0
-                );
-            }
+            report(&rows, arenas);
+        }
+        "search" => {
+            let (n, arenas, seed) = (num(1, 60)? as usize, num(2, 40)? as usize, num(3, 1001)?);
+            let rows = search(n, arenas, seed);
+            report(&rows, arenas);
         }
         _ => {
             let (arenas, seed) = (num(1, 120)? as usize, num(2, 2001)?);

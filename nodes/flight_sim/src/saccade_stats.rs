@@ -44,6 +44,10 @@ pub struct Trace {
     pub yaw_deg: Vec<f64>,
     pub pitch_deg: Vec<f64>,
     pub roll_deg: Vec<f64>,
+    /// |heading error| `|ψ − ψ_cmd|` at the start, deg: what a motor
+    /// program that fires there is commanded to turn (before its cap).
+    #[serde(default)]
+    pub commanded_deg: f64,
 }
 
 impl Trace {
@@ -81,6 +85,8 @@ pub fn traces(samples: &[Sample], list: &[Saccade]) -> Vec<Trace> {
             }
             let sign = sac.heading_change_rad.signum();
             let at0 = samples[i0].euler_rad;
+            let err = (at0[2] - samples[i0].heading_cmd_rad + std::f64::consts::PI).rem_euclid(tau)
+                - std::f64::consts::PI;
             let range = i0 - nb..=i0 + na;
             Some(Trace {
                 saccade: *sac,
@@ -97,6 +103,7 @@ pub fn traces(samples: &[Sample], list: &[Saccade]) -> Vec<Trace> {
                 roll_deg: range
                     .map(|k| (sign * (samples[k].euler_rad[0] - at0[0])).to_degrees())
                     .collect(),
+                commanded_deg: err.abs().to_degrees(),
             })
         })
         .collect()
@@ -294,6 +301,70 @@ pub fn statistics(traces: &[Trace]) -> SaccadeStatistics {
     }
 }
 
+/// How much of its command a motor-program saccade turns: the measure of
+/// Bender and Dickinson's finding at a fixed command (more haltere feedback,
+/// smaller saccades). In closed loop the mean amplitude mixes this effect
+/// with the commands the behaviour hands out, which the heading hold evens
+/// out; the ratio to the command does not.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeedbackEffect {
+    /// Saccades that a program fired (commanded ≥ the trigger).
+    pub count: usize,
+    /// |heading change| / min(commanded, cap) per saccade.
+    pub executed_over_commanded: MeanCi,
+    /// |heading change| of the saccades commanded at or above the cap, deg
+    /// (all of them were commanded the same turn).
+    pub at_cap_amplitude_deg: MeanCi,
+    /// The same, one value per saccade, deg.
+    pub at_cap_amplitudes_deg: Vec<f64>,
+}
+
+/// Least-squares line `y = a + b x` through `points`: the slope `b` with its
+/// 95 % interval (normal approximation, `b ± 1.96 s_b`,
+/// `s_b² = Σr²/((n − 2) Σ(x − x̄)²)`). NaN for fewer than three points or
+/// one x.
+pub fn slope_ci(points: &[(f64, f64)]) -> (f64, [f64; 2]) {
+    let n = points.len() as f64;
+    if points.len() < 3 {
+        return (f64::NAN, [f64::NAN; 2]);
+    }
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    if sxx <= 0.0 {
+        return (f64::NAN, [f64::NAN; 2]);
+    }
+    let b = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
+    let a = my - b * mx;
+    let rss: f64 = points.iter().map(|p| (p.1 - a - b * p.0).powi(2)).sum();
+    let sb = (rss / ((n - 2.0) * sxx)).sqrt();
+    (b, [b - 1.96 * sb, b + 1.96 * sb])
+}
+
+/// [`FeedbackEffect`] of `traces` for a program with `trigger_deg` and
+/// `cap_deg` (`MotorProgramParams::trigger_deg`, `max_amplitude_deg`).
+pub fn feedback_effect(traces: &[Trace], trigger_deg: f64, cap_deg: f64) -> FeedbackEffect {
+    let fired: Vec<&Trace> = traces
+        .iter()
+        .filter(|t| t.commanded_deg >= trigger_deg)
+        .collect();
+    let ratio: Vec<f64> = fired
+        .iter()
+        .map(|t| t.amplitude_deg() / t.commanded_deg.min(cap_deg))
+        .collect();
+    let at_cap: Vec<f64> = fired
+        .iter()
+        .filter(|t| t.commanded_deg >= cap_deg)
+        .map(|t| t.amplitude_deg())
+        .collect();
+    FeedbackEffect {
+        count: fired.len(),
+        executed_over_commanded: MeanCi::of(&ratio),
+        at_cap_amplitude_deg: MeanCi::of(&at_cap),
+        at_cap_amplitudes_deg: at_cap,
+    }
+}
+
 /// One flight of a saccade campaign, reduced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SaccadeRun {
@@ -372,6 +443,55 @@ pub fn run_stats(runs: &[SaccadeRun]) -> RunStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_slope_of_a_known_line_and_its_interval() {
+        // y = 2 − 0.5 x exactly: slope −0.5, zero-width interval.
+        let exact: Vec<(f64, f64)> = (0..5)
+            .map(|i| (f64::from(i), 2.0 - 0.5 * f64::from(i)))
+            .collect();
+        let (b, ci) = slope_ci(&exact);
+        assert!((b + 0.5).abs() < 1e-12 && (ci[1] - ci[0]).abs() < 1e-9);
+        // Residuals ±1 alternating at x = 0, 0, 1, 1: slope 0,
+        // s_b² = 4 / (2 · 1) = 2.
+        let noisy = [(0.0, 1.0), (0.0, -1.0), (1.0, 1.0), (1.0, -1.0)];
+        let (b, ci) = slope_ci(&noisy);
+        assert!(b.abs() < 1e-12);
+        assert!((ci[1] - 1.96 * 2f64.sqrt()).abs() < 1e-12, "{ci:?}");
+        assert!(slope_ci(&noisy[..2]).0.is_nan());
+    }
+
+    #[test]
+    fn the_feedback_effect_counts_fired_saccades_and_the_capped_ones() {
+        let trace = |amp: f64, cmd: f64| Trace {
+            saccade: Saccade {
+                start_s: 0.0,
+                peak_yaw_rate_rad_s: 1.0,
+                duration_s: 0.02,
+                heading_change_rad: amp.to_radians(),
+                peak_yaw_accel_rad_s2: 1.0,
+            },
+            dt_s: 1e-3,
+            t0_s: -0.02,
+            yaw_deg: Vec::new(),
+            pitch_deg: Vec::new(),
+            roll_deg: Vec::new(),
+            commanded_deg: cmd,
+        };
+        // A wobble (command under the trigger), a 10° command turned 9°,
+        // and two commands above the 45° cap turned 36° and 40.5°.
+        let t = [
+            trace(3.0, 2.0),
+            trace(9.0, 10.0),
+            trace(36.0, 60.0),
+            trace(-40.5, 50.0),
+        ];
+        let e = feedback_effect(&t, 6.0, 45.0);
+        assert_eq!(e.count, 3);
+        assert_eq!(e.at_cap_amplitudes_deg.len(), 2);
+        assert!((e.executed_over_commanded.mean - (0.9 + 0.8 + 0.9) / 3.0).abs() < 1e-12);
+        assert!((e.at_cap_amplitude_deg.mean - 38.25).abs() < 1e-12);
+    }
 
     #[test]
     fn the_signature_reads_rise_decay_and_signs_of_a_known_trace() {

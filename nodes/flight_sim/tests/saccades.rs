@@ -8,11 +8,37 @@ use fly_plant::{AttitudeLoopDesign, FlyPlant, PlantParams, RigidBodyState, Speci
 use haltere_frames::BodyFrd;
 use nalgebra::Vector3;
 
+/// The motor program for a feedback of true rates (no delay in its model).
+fn true_rates() -> MotorProgramParams {
+    MotorProgramParams {
+        feedback_delay_s: 0.0,
+        ..Default::default()
+    }
+}
+
+/// How the controller sees the body rates.
+#[derive(Clone, Copy)]
+enum Feedback {
+    /// The true rates of the step.
+    True,
+    /// The mean rate of the last complete stroke (150 Hz), held until the
+    /// next stroke ends: what a cycle-mean haltere decoder publishes.
+    StrokeMean,
+}
+
 /// Time, heading rate about the world vertical and Euler angles (roll,
 /// pitch, yaw) of a hovering fly (no gravity) whose controller is commanded
 /// a fixed heading `heading_deg` at t = 0, stepped at 1 kHz over a plant at
 /// 4 kHz with the Table 5-2 drag and the §5.3.3 muscle lag.
 fn turn(heading_deg: f64, p: MotorProgramParams) -> (Vec<f64>, Vec<f64>, Vec<[f64; 3]>) {
+    turn_with(heading_deg, p, Feedback::True)
+}
+
+fn turn_with(
+    heading_deg: f64,
+    p: MotorProgramParams,
+    feedback: Feedback,
+) -> (Vec<f64>, Vec<f64>, Vec<[f64; 3]>) {
     let sp = Species::calliphora_vicina();
     let d = sp.derive(&AttitudeLoopDesign::default()).unwrap();
     let mut pp = PlantParams::from_species(&sp, &d);
@@ -26,6 +52,8 @@ fn turn(heading_deg: f64, p: MotorProgramParams) -> (Vec<f64>, Vec<f64>, Vec<[f6
     let h = heading_deg.to_radians();
     let dir = Vector3::new(h.cos(), h.sin(), 0.0);
     let (mut t, mut rate, mut euler) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut stroke, mut stroke_sum, mut stroke_n) = (0i64, BodyFrd::zeros(), 0.0);
+    let mut held = BodyFrd::zeros();
     for k in 0..400 {
         let s = plant.state();
         let (phi, theta, psi) = s.attitude.euler_angles();
@@ -33,7 +61,18 @@ fn turn(heading_deg: f64, p: MotorProgramParams) -> (Vec<f64>, Vec<f64>, Vec<[f6
         t.push(k as f64 * 1e-3);
         rate.push((w.y * phi.sin() + w.z * phi.cos()) / theta.cos());
         euler.push([phi, theta, psi]);
-        let out = c.step(k as f64 * 1e-3, &s.attitude, Some(&w), &dir, 0.0);
+        let now = (k as f64 * 1e-3 * 150.0).floor() as i64;
+        if now != stroke {
+            held = stroke_sum / stroke_n;
+            (stroke, stroke_sum, stroke_n) = (now, BodyFrd::zeros(), 0.0);
+        }
+        stroke_sum += w;
+        stroke_n += 1.0;
+        let fb = match feedback {
+            Feedback::True => w,
+            Feedback::StrokeMean => held,
+        };
+        let out = c.step(k as f64 * 1e-3, &s.attitude, Some(&fb), &dir, 0.0);
         let wrench = Wrench::new(BodyFrd::zeros(), out.wrench.torque_body_n_m);
         for _ in 0..4 {
             plant.step(&wrench, 2.5e-4).unwrap();
@@ -47,7 +86,7 @@ fn turn(heading_deg: f64, p: MotorProgramParams) -> (Vec<f64>, Vec<f64>, Vec<[f6
 /// turn centre and the nose up (Fig. 5-13).
 #[test]
 fn a_motor_program_saccade_lasts_20_to_30_ms_and_turns_the_commanded_amount() {
-    let (t, rate, euler) = turn(12.0, MotorProgramParams::default());
+    let (t, rate, euler) = turn(12.0, true_rates());
     let list = SaccadeDetector::default().detect_series(&t, &rate);
     assert_eq!(list.len(), 1, "{list:?}");
     let s = list[0];
@@ -78,6 +117,33 @@ fn a_motor_program_saccade_lasts_20_to_30_ms_and_turns_the_commanded_amount() {
     );
 }
 
+/// Fed the stroke-mean rate of a haltere decoder (a stroke old, held), the
+/// default program, whose internal model has that delay, still makes one
+/// 20–30 ms saccade of the commanded 12° without a counter-turn; a model
+/// without the delay brakes too long on the stale rate and swings back
+/// further.
+#[test]
+fn the_feedback_delay_of_the_model_matches_a_stroke_mean_decoder() {
+    let back = |p: MotorProgramParams| {
+        let (t, rate, _) = turn_with(12.0, p, Feedback::StrokeMean);
+        let list = SaccadeDetector::default().detect_series(&t, &rate);
+        let worst = rate.iter().copied().fold(0.0f64, f64::min).to_degrees();
+        (list, worst)
+    };
+    let (list, worst_delayed) = back(MotorProgramParams::default());
+    assert_eq!(list.len(), 1, "{list:?}");
+    let ms = 1e3 * list[0].duration_s;
+    assert!((20.0..=30.0).contains(&ms), "duration {ms} ms");
+    let turned = list[0].heading_change_rad.to_degrees();
+    assert!((turned - 12.0).abs() < 1.5, "turned {turned}°");
+    assert!(worst_delayed > -150.0, "counter-turn {worst_delayed} °/s");
+    let (_, worst_undelayed) = back(true_rates());
+    assert!(
+        worst_undelayed < worst_delayed,
+        "{worst_undelayed} vs {worst_delayed} °/s"
+    );
+}
+
 /// Bender and Dickinson: more haltere feedback during the program, smaller
 /// saccades; less feedback, larger ones (the timing assumes the nominal gain).
 #[test]
@@ -87,7 +153,7 @@ fn more_haltere_feedback_makes_the_saccade_smaller() {
             feedback_gain: g,
             // One saccade only: the follow-up correction is not measured.
             refractory_s: 1.0,
-            ..Default::default()
+            ..true_rates()
         };
         let (t, rate, _) = turn(30.0, p);
         let list = SaccadeDetector::default().detect_series(&t, &rate);
@@ -103,7 +169,7 @@ fn more_haltere_feedback_makes_the_saccade_smaller() {
 /// each below 50° (Table 5-1).
 #[test]
 fn a_large_turn_is_a_series_of_saccades_below_50_degrees() {
-    let (t, rate, euler) = turn(120.0, MotorProgramParams::default());
+    let (t, rate, euler) = turn(120.0, true_rates());
     let list = SaccadeDetector::default().detect_series(&t, &rate);
     assert!(list.len() >= 3, "{list:?}");
     for s in &list {
@@ -131,7 +197,7 @@ fn a_large_turn_is_a_series_of_saccades_below_50_degrees() {
 #[ignore]
 fn print_turn() {
     let deg: f64 = std::env::var("TURN").map_or(25.0, |v| v.parse().unwrap());
-    let (t, rate, euler) = turn(deg, MotorProgramParams::default());
+    let (t, rate, euler) = turn(deg, true_rates());
     for k in (0..150).step_by(2) {
         println!(
             "{:.3} rate {:7.2} yaw {:6.1} pitch {:5.1} roll {:5.1}",

@@ -12,7 +12,8 @@ use behaviour::GeneratorParams;
 use clap::Args;
 use flight_control::SaccadeMode;
 use flight_sim::saccade_stats::{
-    run_stats, saccade_campaign, statistics, RunStats, SaccadeRun, SaccadeStatistics,
+    feedback_effect, run_stats, saccade_campaign, slope_ci, statistics, FeedbackEffect, RunStats,
+    SaccadeRun, SaccadeStatistics,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -34,7 +35,7 @@ pub struct SaccadesArgs {
     pub rate_feedback: FeedbackArg,
     /// Haltere feedback gains during the motor program (multiples of K_d) for the
     /// Bender–Dickinson sweep; the figure of the time courses uses the gain 1 (or the first)
-    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2")]
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1,2,4")]
     pub feedback_gains: Vec<f64>,
     /// Simulation configuration YAML (as `haltere fly --config`)
     #[arg(long)]
@@ -52,6 +53,8 @@ struct SweepPoint {
     feedback_gain: f64,
     runs: RunStats,
     statistics: SaccadeStatistics,
+    /// Turned against commanded (motor program only).
+    feedback_effect: FeedbackEffect,
     per_run: Vec<SaccadeRun>,
 }
 
@@ -63,6 +66,11 @@ struct Report {
     arenas: usize,
     first_seed: u64,
     sweep: Vec<SweepPoint>,
+    /// Least-squares slope of the amplitude of the saccades commanded at
+    /// the cap against the feedback gain, deg per unit gain, with its 95 %
+    /// interval (NaN for fewer than two gains).
+    at_cap_slope_deg_per_gain: f64,
+    at_cap_slope_ci95: [f64; 2],
 }
 
 pub fn run(a: SaccadesArgs) -> CliResult {
@@ -119,6 +127,8 @@ pub fn run(a: SaccadesArgs) -> CliResult {
             })
             .map_err(|e| CliError::Usage(e.to_string()))?;
         let stats = statistics(&traces);
+        let mp = &cfg.saccade.motor_program;
+        let effect = feedback_effect(&traces, mp.trigger_deg, mp.max_amplitude_deg);
         if traces_at_one.is_none() || g == 1.0 {
             traces_at_one = Some(stats.clone());
         }
@@ -126,10 +136,21 @@ pub fn run(a: SaccadesArgs) -> CliResult {
             feedback_gain: g,
             runs: run_stats(&runs),
             statistics: stats,
+            feedback_effect: effect,
             per_run: runs,
         });
     }
     bar.finish_and_clear();
+    let points: Vec<(f64, f64)> = sweep
+        .iter()
+        .flat_map(|p| {
+            p.feedback_effect
+                .at_cap_amplitudes_deg
+                .iter()
+                .map(|&a| (p.feedback_gain, a))
+        })
+        .collect();
+    let (slope, slope_ci95) = slope_ci(&points);
     let report = Report {
         saccades: config.saccades.name(),
         feedback: config.feedback.name(),
@@ -137,6 +158,8 @@ pub fn run(a: SaccadesArgs) -> CliResult {
         arenas: a.arenas,
         first_seed: a.seed,
         sweep,
+        at_cap_slope_deg_per_gain: slope,
+        at_cap_slope_ci95: slope_ci95,
     };
     std::fs::create_dir_all(&a.out).map_err(anyhow::Error::from)?;
     write_json(&a.out.join("saccades.json"), &report)?;
@@ -144,6 +167,12 @@ pub fn run(a: SaccadesArgs) -> CliResult {
     fig_5_13(&a.out.join("fig_5_13.png"), &stats, config.saccades.name())?;
     if gains.len() > 1 {
         sweep_png(&a.out.join("bender_dickinson.png"), &report.sweep)?;
+    }
+    if gains.len() > 1 {
+        eprintln!(
+            "saccades commanded at the cap: amplitude slope {:+.2}° per unit of gain [{:+.2}, {:+.2}] (95 %)",
+            slope, slope_ci95[0], slope_ci95[1]
+        );
     }
     for p in &report.sweep {
         let s = &p.statistics;
@@ -165,6 +194,18 @@ pub fn run(a: SaccadesArgs) -> CliResult {
             100.0 * t.fraction_angle_below_50_deg,
             t.median_peak_yaw_rate_deg_s,
             t.max_peak_yaw_rate_deg_s,
+        );
+        let e = &p.feedback_effect;
+        eprintln!(
+            "  turned / commanded over {} program saccades: {:.3} [{:.3}, {:.3}]; commanded at the cap: {:.1}° [{:.1}, {:.1}] ({} saccades)",
+            e.count,
+            e.executed_over_commanded.mean,
+            e.executed_over_commanded.ci95[0],
+            e.executed_over_commanded.ci95[1],
+            e.at_cap_amplitude_deg.mean,
+            e.at_cap_amplitude_deg.ci95[0],
+            e.at_cap_amplitude_deg.ci95[1],
+            e.at_cap_amplitude_deg.n,
         );
         for c in &s.classes {
             let sig = c.signature.map_or("—".to_owned(), |g| {
@@ -235,38 +276,25 @@ fn fig_5_13(path: &std::path::Path, s: &SaccadeStatistics, mode: &str) -> anyhow
     stacked_line_charts(path, &panels)
 }
 
-/// Mean saccade amplitude (with its 95 % interval) against the haltere
-/// feedback gain.
+/// The share of its command a saccade turns (with its 95 % interval)
+/// against the haltere feedback gain.
 fn sweep_png(path: &std::path::Path, sweep: &[SweepPoint]) -> anyhow::Result<()> {
     let pts = |f: &dyn Fn(&SweepPoint) -> f64| -> Vec<(f64, f64)> {
         sweep.iter().map(|p| (p.feedback_gain, f(p))).collect()
     };
+    let ratio = |p: &SweepPoint| p.feedback_effect.executed_over_commanded;
     line_chart(
         path,
         &Axes {
-            title: "Saccade amplitude against haltere feedback gain (cf. Bender and Dickinson)",
+            title: "Saccade turned / commanded against haltere feedback gain (cf. Bender and Dickinson)",
             x: "haltere feedback gain during the saccade (× K_d)",
-            y: "mean |heading change| (deg)",
+            y: "mean |heading change| / command",
         },
         &[
-            Series::line(
-                "mean",
-                pts(&|p| p.statistics.amplitude_deg.mean),
-                PALETTE[0],
-            ),
-            Series::dots(
-                "mean",
-                pts(&|p| p.statistics.amplitude_deg.mean),
-                PALETTE[0],
-            )
-            .width(3),
-            Series::line(
-                "95 % interval",
-                pts(&|p| p.statistics.amplitude_deg.ci95[0]),
-                PALETTE[1],
-            )
-            .width(1),
-            Series::line("", pts(&|p| p.statistics.amplitude_deg.ci95[1]), PALETTE[1]).width(1),
+            Series::line("mean", pts(&|p| ratio(p).mean), PALETTE[0]),
+            Series::dots("mean", pts(&|p| ratio(p).mean), PALETTE[0]).width(3),
+            Series::line("95 % interval", pts(&|p| ratio(p).ci95[0]), PALETTE[1]).width(1),
+            Series::line("", pts(&|p| ratio(p).ci95[1]), PALETTE[1]).width(1),
         ],
     )
 }
