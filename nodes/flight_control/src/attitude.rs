@@ -398,7 +398,7 @@ impl AttitudeController {
                     let roll_p = if a < sac.roll.end_s() {
                         sac.sign * sac.roll.command(a, b) * k * tm.roll
                     } else {
-                        -kp.roll * roll
+                        -mp.roll_return_gain * kp.roll * roll
                     };
                     let pitch_p = if a < sac.pitch.end_s() {
                         sac.pitch.command(a, b) * k * tm.pitch
@@ -420,7 +420,11 @@ impl AttitudeController {
                     let e = wrap_pi(yaw - prog.hold_heading);
                     (
                         0.0,
-                        BodyFrd::new(-kp.roll * roll, -kp.pitch * pitch, -kp.yaw * e),
+                        BodyFrd::new(
+                            -s.motor_program.roll_return_gain * kp.roll * roll,
+                            -kp.pitch * pitch,
+                            -kp.yaw * e,
+                        ),
                     )
                 }
             }

@@ -94,6 +94,10 @@ pub struct MotorProgramParams {
     pub max_roll_deg: f64,
     /// Pitch up per degree of yaw.
     pub pitch_per_yaw: f64,
+    /// Multiplier of the roll stiffness `K_p` after a program's roll and
+    /// between saccades (1: the Table 5-2 loop). Below 1 the roll returns
+    /// more slowly than the program raised it, as Fig. 5-13 shows.
+    pub roll_return_gain: f64,
     /// Multiplier of the haltere damping `K_d` while a program runs (1: the
     /// nominal feedback the program's timing assumes).
     pub feedback_gain: f64,
@@ -116,6 +120,7 @@ impl Default for MotorProgramParams {
             roll_per_yaw: 0.5,
             max_roll_deg: 25.0,
             pitch_per_yaw: 0.2,
+            roll_return_gain: 0.5,
             feedback_gain: 1.0,
             muscle_time_constant_s: 1.0 / 150.0,
             feedback_delay_s: 1.0 / 150.0,
@@ -142,6 +147,7 @@ impl MotorProgramParams {
             ("roll_per_yaw", self.roll_per_yaw),
             ("max_roll_deg", self.max_roll_deg),
             ("pitch_per_yaw", self.pitch_per_yaw),
+            ("roll_return_gain", self.roll_return_gain),
             ("feedback_gain", self.feedback_gain),
             ("muscle_time_constant_s", self.muscle_time_constant_s),
             ("feedback_delay_s", self.feedback_delay_s),
