@@ -73,7 +73,13 @@ impl ShardSpec {
     /// of `0..n` partition `0..arenas` in order, sizes differing by at most
     /// one; with more shards than arenas some slices are empty.
     pub fn arenas(&self, arenas: usize) -> Range<usize> {
-        let cut = |k: usize| (k as u128 * arenas as u128 / self.count as u128) as usize;
+        self.slice(arenas)
+    }
+
+    /// This slice of any `0..items` (the arenas of a campaign, the points of
+    /// a design study): `⌊i·items/n⌋ .. ⌊(i+1)·items/n⌋`.
+    pub fn slice(&self, items: usize) -> Range<usize> {
+        let cut = |k: usize| (k as u128 * items as u128 / self.count as u128) as usize;
         cut(self.index)..cut(self.index + 1)
     }
 

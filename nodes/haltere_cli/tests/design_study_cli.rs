@@ -176,3 +176,147 @@ fn campaign_flies_a_species_preset() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("mass_kg"), "{}", stderr(&o));
 }
+
+/// `haltere` with extra environment variables (a job array's task).
+fn haltere_env(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_haltere"));
+    c.args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run haltere")
+}
+
+/// A point file without its wall time (the one field that differs between runs).
+fn point_without_wall(path: &Path) -> Value {
+    let mut v = read_json(path);
+    let o = v.as_object_mut().expect("a point file is an object");
+    assert!(
+        o.remove("wall_s").is_some(),
+        "{}: no wall_s",
+        path.display()
+    );
+    v
+}
+
+#[test]
+fn sharded_study_merges_to_the_unsharded_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, sharded) = (dir.path().join("whole"), dir.path().join("sharded"));
+    // Three points, so the two shards are of unequal size (1 and 2 points).
+    let grid = [
+        "design-study",
+        "--arenas",
+        "2",
+        "--duration",
+        "0.3",
+        "--ratios",
+        "2",
+        "--dampings",
+        "1",
+        "--sensilla",
+        "55,110,220",
+        "--field-range-mrad",
+        "12.5",
+        "--beats",
+        "150",
+    ];
+    let with = |out: &Path, extra: &[&str]| -> Vec<String> {
+        grid.iter()
+            .chain(["--out", s(out)].iter())
+            .chain(extra)
+            .map(|a| a.to_string())
+            .collect()
+    };
+    let run = |args: &[String], env: &[(&str, &str)]| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        haltere_env(&a, env)
+    };
+    assert_ok(
+        &run(&with(&whole, &[]), &[("RAYON_NUM_THREADS", "2")]),
+        "unsharded",
+    );
+
+    // Shard 1 of 2 first, from a Slurm array's environment, on one thread.
+    let slurm1 = [
+        ("SLURM_ARRAY_TASK_ID", "1"),
+        ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ("SLURM_ARRAY_TASK_MIN", "0"),
+        ("RAYON_NUM_THREADS", "1"),
+    ];
+    let o = run(&with(&sharded, &["--shard", "auto"]), &slurm1);
+    assert_ok(&o, "shard auto (1/2)");
+    assert!(
+        stderr(&o).contains("shard 1/2: points 1..3"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!sharded.join("points/point_0000.json").exists());
+    assert!(sharded.join("points/point_0002.json").exists());
+    assert!(
+        !sharded.join("design_study.json").exists(),
+        "a shard writes no summary"
+    );
+    // The merge refuses an incomplete grid, naming the missing point.
+    let o = run(&with(&sharded, &["--summarize"]), &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("missing: [0]"), "{}", stderr(&o));
+    assert!(!sharded.join("design_study.json").exists());
+    // A shard index outside the split is refused.
+    let o = run(&with(&sharded, &["--shard", "2/2"]), &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("out of range"), "{}", stderr(&o));
+    assert_ok(&run(&with(&sharded, &["--shard", "0/2"]), &[]), "shard 0/2");
+    // A re-submitted task reuses its points.
+    let o = run(&with(&sharded, &["--shard", "auto"]), &slurm1);
+    assert_ok(&o, "shard 1/2 again");
+    assert!(
+        stderr(&o).contains("2 of the 2 selected points are already"),
+        "{}",
+        stderr(&o)
+    );
+    assert_ok(&run(&with(&sharded, &["--summarize"]), &[]), "merge");
+
+    // The merged summary is the unsharded one, byte for byte.
+    for f in [
+        "design_study.json",
+        "design_study.csv",
+        "design_study_rate_error.png",
+        "design_study_success.png",
+    ] {
+        let (a, b) = (
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(sharded.join(f)).unwrap(),
+        );
+        assert!(!a.is_empty(), "{f}");
+        assert!(
+            a == b,
+            "{f} differs between the unsharded and the merged study"
+        );
+    }
+    let summary = read_json(&whole.join("design_study.json"));
+    assert_eq!(summary["points"].as_u64(), Some(3));
+    assert_eq!(summary["flights"].as_u64(), Some(6));
+    assert!(
+        !std::fs::read_to_string(whole.join("design_study.json"))
+            .unwrap()
+            .contains("wall_s"),
+        "the summary holds no wall-clock time"
+    );
+    // Every point, flights included, is the same apart from its wall time.
+    for k in 0..3 {
+        let f = format!("points/point_{k:04}.json");
+        let p = point_without_wall(&whole.join(&f));
+        assert_eq!(p["runs"].as_array().map(Vec::len), Some(2), "{f}");
+        assert_eq!(p, point_without_wall(&sharded.join(&f)), "{f}");
+    }
+    let timing = read_json(&sharded.join("timing.json"));
+    let t = timing["points"].as_array().unwrap();
+    assert_eq!(t.len(), 3);
+    for (k, p) in t.iter().enumerate() {
+        assert_eq!(p["index"].as_u64(), Some(k as u64));
+        assert!(p["wall_s"].as_f64().unwrap() > 0.0, "{p}");
+    }
+}

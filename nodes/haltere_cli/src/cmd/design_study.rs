@@ -15,12 +15,16 @@
 //!
 //! Points are numbered in a fixed nested order (beat, ratio, ζ, N, θmax, the
 //! last fastest), so `--point K` or `--points A..B` runs the same flights on
-//! any machine: a scheduler's array task `i` of `n` runs its own slice. Each
-//! finished point is written to `OUT/points/point_KKKK.json` (a temporary
-//! file, then a rename), and a point already there is not run again. Once
-//! every point of the grid is present, the summary is written:
-//! `design_study.json`, `design_study.csv` and the figures. `--summarize`
-//! only writes the summary (the merge step after an array job).
+//! any machine. `--shard I/N` (or `auto`, from a Slurm job array or a
+//! Kubernetes Indexed Job, as `haltere campaign --shard`) runs the slice
+//! `⌊I·P/N⌋ .. ⌊(I+1)·P/N⌋` of the P points. Each finished point is written
+//! to `OUT/points/point_KKKK.json` (a temporary file, then a rename), and a
+//! point already there is not run again. Once every point of the grid is
+//! present, the unsharded run writes the summary: `design_study.json`,
+//! `design_study.csv` and the figures. `--summarize` only writes the summary
+//! (the merge step after an array job). The summary holds no wall-clock
+//! times, so a sharded study merges to the bytes of the unsharded one; the
+//! wall times go to `timing.json`.
 //!
 //! The campaign itself is `flight_sim::campaign::run_campaign`.
 
@@ -31,6 +35,7 @@ use anyhow::Context;
 use behaviour::GeneratorParams;
 use clap::Args;
 use flight_sim::campaign::{run_campaign, CampaignSpec, MeanCi, ModeStats, Proportion, RunRecord};
+use flight_sim::shard::{self, ShardRequest, ShardSpec};
 use flight_sim::{FeedbackMode, SimConfig};
 use fly_plant::Species;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -79,6 +84,15 @@ pub struct DesignStudyArgs {
     /// Run only design points A..B (half-open, 0-based), e.g. 0..27
     #[arg(long)]
     pub points: Option<String>,
+    /// Run only slice I/N (0-based) of the design points, ⌊I·P/N⌋..⌊(I+1)·P/N⌋, for a job
+    /// array (no summary; merge with --summarize); `auto`: from SLURM_ARRAY_TASK_ID or
+    /// JOB_COMPLETION_INDEX, as `haltere campaign --shard`
+    #[arg(long, value_name = "I/N|auto", conflicts_with_all = ["point", "points", "summarize"])]
+    pub shard: Option<ShardRequest>,
+    /// N of --shard auto: needed with JOB_COMPLETION_INDEX, and for a re-submitted subset of a
+    /// Slurm array --array=0-(N-1)
+    #[arg(long, requires = "shard")]
+    pub shard_count: Option<usize>,
     /// Print the enumerated design points as JSON and exit
     #[arg(long)]
     pub list: bool,
@@ -223,10 +237,15 @@ pub struct StudyKey {
     pub species: String,
     pub decoder: String,
     pub duration_s: Option<f64>,
+    /// `haltere campaign`'s code version: the package version and a hash of the sources,
+    /// the toolchain and the target.
     pub code_version: String,
     /// The behaviour gains every point flies with (from `--config`, else the defaults).
-    #[serde(default)]
-    pub behaviour: Option<behaviour::BehaviourParams>,
+    pub behaviour: behaviour::BehaviourParams,
+    /// `flight_sim::shard::campaign_id` of the study's base campaign (haltere mode, the base
+    /// configuration before a design is applied): covers every field of the configuration,
+    /// the arena generator and the code version.
+    pub base_campaign_id: String,
 }
 
 /// One finished design point. The campaign's statistics and runs are kept
@@ -241,7 +260,7 @@ pub struct PointResult {
     pub row: Row,
     /// Why the design could not be flown, if it could not.
     pub error: Option<String>,
-    /// Wall time of the point (calibration and flights), s.
+    /// Wall time of the point (calibration and flights), s. Not part of the summary.
     #[serde(deserialize_with = "nan_if_null")]
     pub wall_s: f64,
     /// `flight_sim::campaign::ModeStats` of the haltere mode (null if not flown).
@@ -315,12 +334,12 @@ fn read_point(
     Ok(Some(r))
 }
 
-/// Writes `value` to `path` through a temporary file and a rename, so a
+/// Writes `value` as pretty JSON to `path` through a temporary file of this
+/// process and a rename (`flight_sim::shard::write_atomic`), so a
 /// half-written point is never taken for a finished one.
 fn write_atomic(path: &Path, value: &impl Serialize) -> anyhow::Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    write_json(&tmp, value)?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {}", tmp.display()))
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    shard::write_atomic(path, text.as_bytes()).map_err(anyhow::Error::from)
 }
 
 /// Flies one design point over the study's arenas (haltere feedback only).
@@ -353,7 +372,7 @@ pub fn run_point(
         key: key.clone(),
         index,
         design: *design,
-        row: Row::of(index, design, stats.as_ref(), runs.len(), wall_s, &error),
+        row: Row::of(index, design, stats.as_ref(), runs.len(), &error),
         error,
         wall_s,
         stats: serde_json::to_value(&stats).unwrap_or(serde_json::Value::Null),
@@ -395,8 +414,6 @@ pub struct Row {
     time_ci_hi: f64,
     #[serde(deserialize_with = "nan_if_null")]
     diverged: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    wall_s: f64,
     error: String,
 }
 
@@ -406,7 +423,6 @@ impl Row {
         d: &Design,
         stats: Option<&ModeStats>,
         runs: usize,
-        wall_s: f64,
         error: &Option<String>,
     ) -> Self {
         let nan = f64::NAN;
@@ -437,7 +453,6 @@ impl Row {
             time_ci_lo: t.ci95[0],
             time_ci_hi: t.ci95[1],
             diverged: div,
-            wall_s,
             error: error.clone().unwrap_or_default(),
         }
     }
@@ -453,8 +468,6 @@ struct Summary {
     /// Points of the grid not (yet) flown (`--partial`); empty for a complete grid.
     missing: Vec<usize>,
     flights: usize,
-    /// Sum of the points' wall times, s (one process after another).
-    wall_s_sum: f64,
     /// Best design: most successes; ties by the lower mean rate error.
     best: Row,
     /// Lowest mean rate error among the designs whose success interval
@@ -468,6 +481,23 @@ struct Summary {
     /// variables of success and rate error.
     main_effects: Vec<MainEffect>,
     rows: Vec<Row>,
+}
+
+/// The points' wall times (`timing.json`; apart from the summary, which
+/// depends on the study alone).
+#[derive(Debug, Serialize)]
+struct Timing {
+    /// Sum over the points, s (as if one process ran them one after another).
+    wall_s_sum: f64,
+    /// The slowest point, s.
+    wall_s_max: f64,
+    points: Vec<PointTiming>,
+}
+
+#[derive(Debug, Serialize)]
+struct PointTiming {
+    index: usize,
+    wall_s: f64,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -583,7 +613,6 @@ fn summarize(
         points: results.len(),
         missing,
         flights: rows.iter().map(|r| r.runs).sum(),
-        wall_s_sum: results.iter().map(|p| p.wall_s).sum(),
         best,
         best_rate_error,
         chapter5,
@@ -591,13 +620,26 @@ fn summarize(
         main_effects: main_effects(grid, results, &rows),
         rows,
     };
-    write_json(&out.join("design_study.json"), &summary)?;
     let mut w = csv_writer(&out.join("design_study.csv"))?;
     for r in &summary.rows {
         w.serialize(r).map_err(anyhow::Error::from)?;
     }
     w.flush().map_err(anyhow::Error::from)?;
     figures(out, results, &summary)?;
+    let timing = Timing {
+        wall_s_sum: results.iter().map(|p| p.wall_s).sum(),
+        wall_s_max: results.iter().map(|p| p.wall_s).fold(0.0, f64::max),
+        points: results
+            .iter()
+            .map(|p| PointTiming {
+                index: p.index,
+                wall_s: p.wall_s,
+            })
+            .collect(),
+    };
+    write_json(&out.join("timing.json"), &timing)?;
+    // Last, and whole or not at all: a design_study.json is always a finished summary.
+    write_atomic(&out.join("design_study.json"), &summary)?;
     Ok(summary)
 }
 
@@ -736,17 +778,36 @@ pub fn run(a: DesignStudyArgs) -> CliResult {
             None => SimConfig::default(),
         }
     };
+    let code_version = super::campaign::CODE_VERSION;
     let key = StudyKey {
         arenas: a.arenas,
         first_seed: a.seed,
         species: species.name.clone(),
         decoder: base.decoder.name().to_owned(),
         duration_s: a.duration,
-        code_version: env!("CARGO_PKG_VERSION").to_owned(),
-        behaviour: Some(base.behaviour),
+        code_version: code_version.to_owned(),
+        behaviour: base.behaviour,
+        base_campaign_id: shard::campaign_id(
+            &CampaignSpec {
+                arenas: a.arenas,
+                seed: a.seed,
+                modes: vec![FeedbackMode::Haltere],
+                generator,
+                config: base.clone(),
+            },
+            code_version,
+        ),
+    };
+    let shard: Option<ShardSpec> = match a.shard {
+        Some(req) => Some(
+            req.resolve(a.shard_count, &|k| std::env::var(k).ok())
+                .map_err(|e| CliError::Usage(format!("--shard: {e}")))?,
+        ),
+        None => None,
     };
     let selected: std::ops::Range<usize> = match (&a.point, &a.points) {
         _ if a.summarize => 0..0,
+        _ if shard.is_some() => shard.map_or(0..0, |s| s.slice(designs.len())),
         (Some(k), _) if *k < designs.len() => *k..*k + 1,
         (Some(k), _) => {
             return Err(CliError::Usage(format!(
@@ -785,6 +846,7 @@ pub fn run(a: DesignStudyArgs) -> CliResult {
         .expect("static template")
         .progress_chars("=> "),
     );
+    let t0 = std::time::Instant::now();
     for &k in &todo {
         bar.set_message(format!("point {k}"));
         let r = run_point(&key, k, &designs[k], &base, &generator, &|| bar.inc(1));
@@ -794,6 +856,18 @@ pub fn run(a: DesignStudyArgs) -> CliResult {
         write_atomic(&point_path(&a.out, k), &r)?;
     }
     bar.finish_and_clear();
+    if let Some(sh) = shard {
+        // A shard only flies its points; the merge step (--summarize) writes the summary.
+        eprintln!(
+            "shard {sh}: points {selected:?}, {} flown ({} flights) in {:.1} s, {} reused -> {}",
+            todo.len(),
+            todo.len() * a.arenas,
+            t0.elapsed().as_secs_f64(),
+            selected.len() - todo.len(),
+            a.out.join("points").display()
+        );
+        return Ok(());
+    }
     let mut results = Vec::new();
     let mut missing = Vec::new();
     for (k, d) in designs.iter().enumerate() {
@@ -846,11 +920,13 @@ pub fn run(a: DesignStudyArgs) -> CliResult {
     if let Some(c) = &s.chapter5 {
         show("Ch. 5 design", c);
     }
+    let walls: Vec<f64> = results.iter().map(|p| p.wall_s).collect();
     eprintln!(
-        "{} points, {} flights, {:.0} s of point wall time -> {}",
+        "{} points, {} flights, {:.0} s of point wall time (slowest point {:.0} s) -> {}",
         s.points,
         s.flights,
-        s.wall_s_sum,
+        walls.iter().sum::<f64>(),
+        walls.iter().copied().fold(0.0, f64::max),
         a.out.join("design_study.json").display()
     );
     Ok(())
