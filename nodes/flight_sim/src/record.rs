@@ -27,13 +27,66 @@ use haltere_msgs::{ControlDebug, HaltereRateCycle, Imu, NavCommand, Odometry};
 use crate::runner::{CycleSample, FeedbackMode, Flight, Sample};
 use flight_control::allocation::AllocationMode;
 
-/// Everything seen at one exchange step.
-#[derive(Debug, Clone, Default)]
+/// Everything a sample needs from one exchange step's messages, taken when
+/// they arrive (a few hundred bytes without heap, instead of four whole
+/// messages with their frame-id strings; the same functions of the same
+/// fields as when the whole messages were kept, so the same bits).
+#[derive(Debug, Clone, Copy, Default)]
 struct Step {
-    odom: Option<Odometry>,
-    status: Option<PlantStatus>,
-    nav: Option<NavCommand>,
-    debug: Option<ControlDebug>,
+    odom: Option<OdomPart>,
+    /// The aerodynamic drag torque of the plant status, FRD, N·m.
+    drag_torque_frd: Option<[f64; 3]>,
+    nav: Option<NavPart>,
+    debug: Option<DebugPart>,
+}
+
+/// Of an `Odometry`: the pose (`None` if it is not finite) and the true rate.
+#[derive(Debug, Clone, Copy)]
+struct OdomPart {
+    pose: Option<Pose>,
+    rate_true_frd: [f64; 3],
+}
+
+/// Of a `NavCommand`.
+#[derive(Debug, Clone, Copy)]
+struct NavPart {
+    sigma_obs: f64,
+    target_range: f64,
+}
+
+/// Of a `ControlDebug`, FRD.
+#[derive(Debug, Clone, Copy)]
+struct DebugPart {
+    rate_feedback: [f64; 3],
+    torque_command: [f64; 3],
+    torque_damping: [f64; 3],
+    force_up_error: f64,
+    bank_to_turn: bool,
+    heading_command: f64,
+    roll_command: f64,
+}
+
+impl DebugPart {
+    fn of(m: &ControlDebug) -> Self {
+        Self {
+            rate_feedback: frd(&m.rate_feedback),
+            torque_command: frd(&m.torque_command),
+            torque_damping: frd(&m.torque_damping),
+            force_up_error: m.force_up_error,
+            bank_to_turn: m.bank_to_turn,
+            heading_command: m.heading_command,
+            roll_command: m.roll_command,
+        }
+    }
+}
+
+impl NavPart {
+    fn of(m: &NavCommand) -> Self {
+        Self {
+            sigma_obs: m.sigma_obs,
+            target_range: m.target_range,
+        }
+    }
 }
 
 /// Collects a flight's messages (see the module docs).
@@ -42,7 +95,11 @@ pub struct FlightRecorder {
     scenario: Scenario,
     period_ns: i64,
     record_every: u64,
-    steps: BTreeMap<i64, Step>,
+    /// By stamp (ns), ascending: the embedded run appends, the graph's
+    /// messages may arrive out of order and are inserted.
+    steps: Vec<(i64, Step)>,
+    /// The status with the latest stamp (the last one given for that stamp).
+    latest_status: Option<PlantStatus>,
     truth: Vec<(i64, BodyFrd)>,
     cycles: Vec<HaltereRateCycle>,
     /// The published covariance of each haltere Imu, by its stamp (ns).
@@ -56,19 +113,51 @@ fn frd(v: &haltere_msgs::Vector3) -> [f64; 3] {
 impl FlightRecorder {
     /// `period_ns`: the exchange period; a sample every `record_every` steps.
     pub fn new(scenario: Scenario, period_ns: i64, record_every: u64) -> Self {
+        // One step per exchange period of the scenario's duration (a hint:
+        // the vectors still grow past it).
+        let steps =
+            (scenario.duration_s / (period_ns.max(1) as f64 * 1e-9)).clamp(0.0, 1e7) as usize + 2;
         Self {
+            steps: Vec::with_capacity(steps),
+            truth: Vec::with_capacity(steps),
             scenario,
             period_ns,
             record_every: record_every.max(1),
-            steps: BTreeMap::new(),
-            truth: Vec::new(),
+            latest_status: None,
             cycles: Vec::new(),
             covariances: BTreeMap::new(),
         }
     }
 
     fn at(&mut self, stamp: &haltere_msgs::Time) -> &mut Step {
-        self.steps.entry(stamp.as_nanos()).or_default()
+        self.at_ns(stamp.as_nanos())
+    }
+
+    fn at_ns(&mut self, t: i64) -> &mut Step {
+        let k = match self.steps.last() {
+            Some(&(last, _)) if last == t => self.steps.len() - 1,
+            Some(&(last, _)) if last > t => {
+                match self.steps.binary_search_by_key(&t, |(s, _)| *s) {
+                    Ok(k) => k,
+                    Err(k) => {
+                        self.steps.insert(k, (t, Step::default()));
+                        k
+                    }
+                }
+            }
+            _ => {
+                self.steps.push((t, Step::default()));
+                self.steps.len() - 1
+            }
+        };
+        &mut self.steps[k].1
+    }
+
+    fn step_at(&self, t: i64) -> Option<&Step> {
+        self.steps
+            .binary_search_by_key(&t, |(s, _)| *s)
+            .ok()
+            .map(|k| &self.steps[k].1)
     }
 
     pub fn truth(&mut self, m: &Imu) {
@@ -76,17 +165,30 @@ impl FlightRecorder {
             .push((m.header.stamp.as_nanos(), m.angular_velocity.to_body_frd()));
     }
     pub fn odometry(&mut self, m: &Odometry) {
-        self.at(&m.header.stamp).odom = Some(m.clone());
+        self.at(&m.header.stamp).odom = Some(OdomPart {
+            pose: Pose::from_odometry(m),
+            rate_true_frd: frd(&m.twist.twist.angular),
+        });
     }
     pub fn status(&mut self, s: &PlantStatus) {
         let t = haltere_msgs::Time::from_nanos(s.t_ns).unwrap_or_default();
-        self.at(&t).status = Some(s.clone());
+        let t_ns = t.as_nanos();
+        self.at_ns(t_ns).drag_torque_frd = Some(s.drag_torque_frd.into());
+        let newer = self.latest_status.as_ref().is_none_or(|l| {
+            haltere_msgs::Time::from_nanos(l.t_ns)
+                .unwrap_or_default()
+                .as_nanos()
+                <= t_ns
+        });
+        if newer {
+            self.latest_status = Some(s.clone());
+        }
     }
     pub fn nav_command(&mut self, m: &NavCommand) {
-        self.at(&m.header.stamp).nav = Some(m.clone());
+        self.at(&m.header.stamp).nav = Some(NavPart::of(m));
     }
     pub fn control(&mut self, m: &ControlDebug) {
-        self.at(&m.header.stamp).debug = Some(m.clone());
+        self.at(&m.header.stamp).debug = Some(DebugPart::of(m));
     }
     pub fn haltere_cycle(&mut self, m: &HaltereRateCycle) {
         self.cycles.push(m.clone());
@@ -103,29 +205,30 @@ impl FlightRecorder {
 
     /// The latest status seen (the end of the flight once it is over).
     pub fn last_status(&self) -> Option<&PlantStatus> {
-        self.steps.values().rev().find_map(|s| s.status.as_ref())
+        self.latest_status.as_ref()
     }
 
     fn sample(&self, t_ns: i64, s: &Step, haltere: Option<&HaltereRateCycle>) -> Option<Sample> {
         let odom = s.odom.as_ref()?;
-        let pose = Pose::from_odometry(odom)?;
+        let pose = odom.pose?;
         let (r, p, y) = pose.attitude.euler_angles();
-        let debug = s.debug.clone().unwrap_or_default();
-        let nav = s.nav.clone().unwrap_or_default();
+        // The step is sampled only with its debug message; its nav command
+        // may be missing (the fields of a default `NavCommand` then).
+        let debug = s
+            .debug
+            .unwrap_or_else(|| DebugPart::of(&ControlDebug::default()));
+        let nav = s.nav.unwrap_or_else(|| NavPart::of(&NavCommand::default()));
         Some(Sample {
             t: t_ns as f64 * 1e-9,
             pos_ned_m: pose.position_ned.into(),
             vel_ned_m_s: pose.velocity_ned.into(),
             euler_rad: [r, p, y],
-            rate_true_rad_s: frd(&odom.twist.twist.angular),
-            rate_feedback_rad_s: frd(&debug.rate_feedback),
+            rate_true_rad_s: odom.rate_true_frd,
+            rate_feedback_rad_s: debug.rate_feedback,
             rate_haltere_rad_s: haltere.map_or([f64::NAN; 3], |c| frd(&c.angular_velocity)),
-            torque_cmd_n_m: frd(&debug.torque_command),
-            torque_damping_n_m: frd(&debug.torque_damping),
-            torque_drag_n_m: s
-                .status
-                .as_ref()
-                .map_or([0.0; 3], |st| st.drag_torque_frd.into()),
+            torque_cmd_n_m: debug.torque_command,
+            torque_damping_n_m: debug.torque_damping,
+            torque_drag_n_m: s.drag_torque_frd.unwrap_or([0.0; 3]),
             force_z_error_n: -debug.force_up_error,
             bank_to_turn: debug.bank_to_turn,
             heading_cmd_rad: yaw_enu_to_ned(debug.heading_command),
@@ -176,7 +279,8 @@ impl FlightRecorder {
         let mut samples = Vec::new();
         let mut next_cycle = 0;
         let mut haltere: Option<&HaltereRateCycle> = None;
-        for (&t_ns, s) in &self.steps {
+        for (t_ns, s) in &self.steps {
+            let t_ns = *t_ns;
             while let Some(c) = self.cycles.get(next_cycle) {
                 if c.available.as_nanos() > t_ns {
                     break;
@@ -225,25 +329,146 @@ impl FlightRecorder {
         let Some(mut s) = samples.last().copied() else {
             return;
         };
-        let Some(pose) = self
-            .steps
-            .get(&end_ns)
+        let Some((pose, odom)) = self
+            .step_at(end_ns)
             .and_then(|st| st.odom.as_ref())
-            .and_then(|o| Pose::from_odometry(o).map(|p| (p, o)))
+            .and_then(|o| o.pose.map(|p| (p, o)))
         else {
             return;
         };
-        let (pose, odom) = pose;
         let (r, p, y) = pose.attitude.euler_angles();
         s.t = end_ns as f64 * 1e-9;
         s.pos_ned_m = pose.position_ned.into();
         s.vel_ned_m_s = pose.velocity_ned.into();
         s.euler_rad = [r, p, y];
-        s.rate_true_rad_s = frd(&odom.twist.twist.angular);
+        s.rate_true_rad_s = odom.rate_true_frd;
         s.clearance_m = self.scenario.clearance(&pose.position_ned).0;
         s.target_range_m = (self.scenario.target.ned() - pose.position_ned).norm();
         if s.t > samples.last().map_or(-1.0, |l| l.t) {
             samples.push(s);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use behaviour::GeneratorParams;
+    use fly_plant::stage::Phase;
+    use haltere_msgs::{Header, Time, Vector3};
+
+    enum Msg {
+        Odom(Odometry),
+        Status(PlantStatus),
+        Nav(NavCommand),
+        Debug(ControlDebug),
+    }
+
+    const PERIOD_NS: i64 = 1_000_000;
+
+    /// The four messages of each of `n` exchange steps, every field different
+    /// from step to step; the last status ends the flight.
+    fn messages(n: i64) -> Vec<Msg> {
+        let mut out = Vec::new();
+        for k in 0..n {
+            let x = k as f64;
+            let header = Header {
+                stamp: Time::from_nanos(k * PERIOD_NS).unwrap(),
+                frame_id: "odom".into(),
+            };
+            let v = |a: f64| Vector3 {
+                x: a + 0.1 * x,
+                y: a - 0.2 * x,
+                z: a + 0.3 * x,
+            };
+            let mut o = Odometry {
+                header: header.clone(),
+                ..Default::default()
+            };
+            o.pose.pose.position.x = 0.01 * x;
+            o.pose.pose.position.z = 1.0 + 0.001 * x;
+            let half = 0.005 * x;
+            o.pose.pose.orientation.z = half.sin();
+            o.pose.pose.orientation.w = half.cos();
+            o.twist.twist.linear = v(0.5);
+            o.twist.twist.angular = v(-1.0);
+            out.push(Msg::Odom(o));
+            out.push(Msg::Status(PlantStatus {
+                t_ns: k * PERIOD_NS,
+                step: k as u64,
+                phase: Phase::Flying,
+                outcome: (k == n - 1).then_some(Outcome::TimedOut),
+                failsafe: false,
+                drag_torque_frd: BodyFrd::new(1e-9 * x, -2e-9 * x, 3e-9),
+            }));
+            out.push(Msg::Nav(NavCommand {
+                header: header.clone(),
+                sigma_obs: 0.1 * x,
+                target_range: 20.0 - 0.1 * x,
+                ..Default::default()
+            }));
+            out.push(Msg::Debug(ControlDebug {
+                header,
+                torque_command: v(1e-8),
+                torque_damping: v(-1e-8),
+                rate_feedback: v(0.2),
+                force_up_error: 1e-6 * x,
+                bank_to_turn: k % 3 == 0,
+                heading_command: 0.01 * x,
+                roll_command: -0.02 * x,
+                ..Default::default()
+            }));
+        }
+        out
+    }
+
+    fn record(msgs: &[Msg], order: &[usize]) -> Flight {
+        let scenario = Scenario::random(3, &GeneratorParams::default());
+        let mut rec = FlightRecorder::new(scenario, PERIOD_NS, 2);
+        for &i in order {
+            match &msgs[i] {
+                Msg::Odom(m) => rec.odometry(m),
+                Msg::Status(m) => rec.status(m),
+                Msg::Nav(m) => rec.nav_command(m),
+                Msg::Debug(m) => rec.control(m),
+            }
+        }
+        rec.finish(FeedbackMode::Truth, AllocationMode::Ideal)
+    }
+
+    /// The node graph delivers the messages in any order; the flight is the
+    /// one of the embedded run's order, to the bit.
+    #[test]
+    fn messages_in_any_order_give_the_same_flight() {
+        let n = 40;
+        let msgs = messages(n);
+        assert_eq!(msgs.len(), 4 * n as usize);
+        let in_order: Vec<usize> = (0..msgs.len()).collect();
+        let reversed: Vec<usize> = in_order.iter().rev().copied().collect();
+        // 37 is prime to 160: every message once, the steps interleaved.
+        let strided: Vec<usize> = (0..msgs.len()).map(|i| (i * 37) % msgs.len()).collect();
+        let a = record(&msgs, &in_order);
+        // Steps 0, 2, …, 38 on the grid, then the final state at step 39.
+        assert_eq!(a.samples.len(), 21);
+        assert_eq!(a.outcome, Outcome::TimedOut);
+        let t_end = (39 * PERIOD_NS) as f64 * 1e-9;
+        assert_eq!(a.end_time_s, t_end);
+        let last = a.samples.last().unwrap();
+        assert_eq!(last.t, t_end);
+        // ENU x, 0.01 · 39 m east, is NED y.
+        assert_eq!(last.pos_ned_m[1], 0.01 * 39.0);
+        for (k, s) in a.samples[..20].iter().enumerate() {
+            let x = 2.0 * k as f64;
+            assert_eq!(s.t, (2 * k as i64 * PERIOD_NS) as f64 * 1e-9);
+            assert_eq!(s.sigma_obs, 0.1 * x);
+            assert_eq!(s.torque_drag_n_m, [1e-9 * x, -2e-9 * x, 3e-9]);
+            assert_eq!(s.bank_to_turn, (2 * k) % 3 == 0);
+        }
+        for order in [&reversed, &strided] {
+            let b = record(&msgs, order);
+            assert_eq!(b.outcome, a.outcome);
+            assert_eq!(b.end_time_s.to_bits(), a.end_time_s.to_bits());
+            assert_eq!(format!("{:?}", b.samples), format!("{:?}", a.samples));
         }
     }
 }
