@@ -370,15 +370,20 @@ impl CycleBatcher {
             Some(b) if b.cycle != cycle => self.open.take(),
             _ => None,
         };
+        let deflection = self.deflection;
+        // Room for the whole cycle at once (⌈T/dt⌉ + 1 steps), rather than
+        // growing each vector step by step.
+        let n = ((self.period / step.dt).ceil().clamp(0.0, 1e6) as usize) + 1;
+        let with = |keep: bool| Vec::with_capacity(if keep { n } else { 0 });
         let b = self.open.get_or_insert_with(|| CycleBatch {
             cycle,
             first_step: step.step,
             t0_ns: step.t_start_ns,
             dt: step.dt,
-            spikes: [Vec::new(), Vec::new()],
-            phase: Vec::new(),
-            theta: [Vec::new(), Vec::new()],
-            theta_dot: [Vec::new(), Vec::new()],
+            spikes: [Vec::with_capacity(n), Vec::with_capacity(n)],
+            phase: Vec::with_capacity(n),
+            theta: [with(deflection), with(deflection)],
+            theta_dot: [with(deflection), with(deflection)],
         });
         for (i, s) in spikes.into_iter().enumerate() {
             b.spikes[i].push(s.min(u32::from(u16::MAX)) as u16);
