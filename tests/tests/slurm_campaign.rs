@@ -3,6 +3,8 @@
 //! runs the job array of `scripts/slurm/submit_campaign.sh` and its merge
 //! job; the merged `campaign.json` must equal, byte for byte, the same
 //! campaign run unsharded. A re-submitted array reuses the finished shards.
+//! A tiny design study goes through `scripts/slurm/submit_design_study.sh`
+//! on the same cluster, and its merged summary must equal the unsharded one.
 //!
 //! Needs root and Debian's slurm-wlm and munge (`scripts/setup_slurm.sh`,
 //! which `scripts/test.sh` runs); without them the test fails, saying so.
@@ -16,6 +18,23 @@ use haltere_system_tests::{prebuilt, repo_root};
 /// The campaign: 8 arenas, one mode (a few seconds of flying in all).
 const CAMPAIGN: &[&str] = &["--arenas", "8", "--seed", "3", "--modes", "haltere"];
 const SHARDS: usize = 4;
+/// A three-point design study of two short flights per point.
+const STUDY: &[&str] = &[
+    "--arenas",
+    "2",
+    "--duration",
+    "0.3",
+    "--ratios",
+    "2",
+    "--dampings",
+    "1",
+    "--sensilla",
+    "55,110,220",
+    "--field-range-mrad",
+    "12.5",
+    "--beats",
+    "150",
+];
 
 fn script(name: &str) -> PathBuf {
     repo_root().join("scripts").join("slurm").join(name)
@@ -82,16 +101,28 @@ impl Cluster {
 
     /// Submits the campaign with `submit_campaign.sh`; the two job ids.
     fn submit(&self, haltere: &Path, out: &Path) -> (String, String) {
+        self.submit_with("submit_campaign.sh", SHARDS, haltere, out, CAMPAIGN)
+    }
+
+    /// Submits `args` in `shards` tasks with the submit script `name`.
+    fn submit_with(
+        &self,
+        name: &str,
+        shards: usize,
+        haltere: &Path,
+        out: &Path,
+        args: &[&str],
+    ) -> (String, String) {
         let o = self
-            .command(script("submit_campaign.sh"))
-            .arg(SHARDS.to_string())
+            .command(script(name))
+            .arg(shards.to_string())
             .arg(out)
-            .args(CAMPAIGN)
+            .args(args)
             .env("HALTERE", haltere)
             .env("RAYON_NUM_THREADS", "1")
             .output()
             .unwrap();
-        assert!(o.status.success(), "submit_campaign.sh:\n{}", text(&o));
+        assert!(o.status.success(), "{name}:\n{}", text(&o));
         let ids = String::from_utf8_lossy(&o.stdout).trim().to_owned();
         let (a, m) = ids
             .split_once(' ')
@@ -252,5 +283,45 @@ fn a_four_task_slurm_array_merges_to_the_unsharded_campaign() {
         );
     }
     assert_eq!(std::fs::read(out.join("campaign.json")).unwrap(), expected);
+
+    // A design study in two shards and its merge (`--summarize`) job.
+    let whole = tmp.0.join("study-whole");
+    let o = Command::new(&haltere)
+        .arg("design-study")
+        .args(STUDY)
+        .arg("--out")
+        .arg(&whole)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "unsharded design study:\n{}", text(&o));
+    let study = tmp.0.join("study-sharded");
+    let (array3, merge3) =
+        cluster.submit_with("submit_design_study.sh", 2, &haltere, &study, STUDY);
+    cluster.wait(&merge3, &study, Duration::from_secs(120));
+    assert_eq!(cluster.state(&array3), "COMPLETED");
+    for i in 0..2 {
+        let log =
+            std::fs::read_to_string(study.join("logs").join(format!("shard-{array3}_{i}.out")))
+                .unwrap_or_default();
+        assert!(
+            log.contains(&format!("shard {i}/2: points")),
+            "task {i}:\n{log}"
+        );
+    }
+    for f in ["design_study.json", "design_study.csv"] {
+        let (a, b) = (
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(study.join(f)).unwrap(),
+        );
+        assert!(
+            a == b,
+            "the merged {f} differs from the unsharded one\nlogs:\n{}",
+            logs(&study)
+        );
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(study.join("design_study.json")).unwrap()).unwrap();
+    assert_eq!(v["points"].as_u64(), Some(3));
+    assert_eq!(v["flights"].as_u64(), Some(6));
     cluster.stop();
 }

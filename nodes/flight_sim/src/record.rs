@@ -358,7 +358,7 @@ mod tests {
     use haltere_msgs::{Header, Time, Vector3};
 
     enum Msg {
-        Odom(Odometry),
+        Odom(Box<Odometry>),
         Status(PlantStatus),
         Nav(NavCommand),
         Debug(ControlDebug),
@@ -392,7 +392,7 @@ mod tests {
             o.pose.pose.orientation.w = half.cos();
             o.twist.twist.linear = v(0.5);
             o.twist.twist.angular = v(-1.0);
-            out.push(Msg::Odom(o));
+            out.push(Msg::Odom(Box::new(o)));
             out.push(Msg::Status(PlantStatus {
                 t_ns: k * PERIOD_NS,
                 step: k as u64,
