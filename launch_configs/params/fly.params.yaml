@@ -24,7 +24,12 @@ fly_plant:
     exchange_substeps: 4         # plant steps per exchange: Imu, odometry, wrench at 1 kHz
     real_time_factor: 1.0        # sim s per wall s
     viewer_rate_hz: 100.0        # Hz, /tf and /fly/state
-    wrench_timeout_s: 0.5        # s of wall time without /fly/wrench -> failsafe (resting wrench)
+    wrench_timeout_s: 0.5        # s of wall time without /fly/wrench -> failsafe (hover: level, hold altitude)
+    start:                       # free-run start barrier (fly_plant::runtime::free_run)
+      barrier: true              # hold t = 0 until the graph is up: the first /fly/wrench ...
+      wait_for_decoder: true     # ... and rate_decoding's ready on /lockstep/rate_decoding
+      timeout_s: 10.0            # s of wall time, then the clock starts anyway (logged)
+      republish_s: 0.1           # s, the state of t = 0 again until the first wrench
     lockstep:
       start_timeout_s: 60.0      # s, first wrench (the decoder calibrates first)
       step_timeout_s: 5.0        # s, every later wrench

@@ -383,18 +383,15 @@ fn lease_detections(ev: &[Value], kills: &[(&str, f64)]) -> Vec<(String, f64)> {
 /// The plant's failsafe while flight_control was gone (killed at `killed`,
 /// restarted at `started`, wall s).
 ///
-/// The bound: after `wrench_timeout_s` (0.5 s) without a wrench the plant
-/// applies the resting wrench, the weight m·g along the body's −z (FRD) and
-/// no torque. Let t₁ be the first odometry 0.05 s after the failsafe began
-/// (7.5 muscle time constants of 1/150 s: the applied wrench is then the
-/// resting one to 5e-4), with altitude z₁ and vertical velocity v₁. Then,
-/// with φ the tilt of the body from the vertical, the vertical acceleration
-/// is g(cos φ − 1) ≤ 0 plus the quadratic drag, which is antiparallel to the
-/// velocity and so only brings v_z towards 0 (eqs. 5-1, §5.2.3). Hence,
-/// over sim time Δt since t₁,
-///   z ≤ z₁ + max(v₁, 0)·Δt,   z ≥ z₁ + min(v₁, 0)·Δt − ½ g (1 − cos φ_max) Δt²,
-/// φ_max the largest tilt seen in the window (the plant's rotational drag
-/// only slows the body's rotation without torque).
+/// After `wrench_timeout_s` (0.5 s) without a wrench the plant applies the
+/// hover wrench of `fly_plant::failsafe` (thrust m·(g + a_h)/cos θ along
+/// the body's −z, levelling torque), which holds the altitude the fly had
+/// when the failsafe began (at least 0.2 m). Its altitude loop is
+/// critically damped at ω_h = 4 rad/s: an error decays as
+/// e^(−ω_h t)(1 + ω_h t), to below 2 % after 1.5 s. So: no ground contact
+/// anywhere in the failsafe, and, once it has held 1.5 s, the altitude is
+/// within 5 cm of the hold altitude and the tilt below 5° (the attitude
+/// loop, at 30 rad/s, settles long before).
 fn check_failsafe(ev: &[Value], killed: f64, started: f64, log: &str) {
     let on = ev
         .iter()
@@ -411,7 +408,7 @@ fn check_failsafe(ev: &[Value], killed: f64, started: f64, log: &str) {
         "failsafe {quiet:.2} s after the kill (wrench_timeout_s 0.5)"
     );
     assert!(
-        log.contains("failsafe, holding the resting wrench"),
+        log.contains(&format!("failsafe, {}", fly_plant::stage::FAILSAFE_WHAT)),
         "no failsafe log line:\n{log}"
     );
     let off = ev
@@ -431,7 +428,7 @@ fn check_failsafe(ev: &[Value], killed: f64, started: f64, log: &str) {
         .iter()
         .filter(|e| {
             let w = e["wall"].as_f64().unwrap();
-            e["topic"] == "/fly/odom" && w >= on_wall + 0.05 && w < off.min(started)
+            e["topic"] == "/fly/odom" && w >= on_wall && w < off.min(started)
         })
         .collect();
     assert!(
@@ -439,31 +436,38 @@ fn check_failsafe(ev: &[Value], killed: f64, started: f64, log: &str) {
         "too few odometry samples in the failsafe"
     );
     let f = |e: &Value, k: &str| e[k].as_f64().unwrap();
-    let (z1, v1, t1) = (
-        f(window[0], "z"),
-        f(window[0], "vz"),
-        window[0]["t_ns"].as_i64().unwrap(),
+    let t_ns = |e: &Value| e["t_ns"].as_i64().unwrap();
+    let (z_on, t_on) = (f(window[0], "z"), t_ns(window[0]));
+    let hold = fly_plant::failsafe::hold_altitude(z_on);
+    let lowest = window
+        .iter()
+        .map(|e| f(e, "z"))
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        lowest > 0.0,
+        "the fly hit the ground in its failsafe (lowest {lowest:.4} m)"
     );
-    let phi = window.iter().map(|e| f(e, "tilt")).fold(0.0, f64::max);
-    let g = fly_plant::STANDARD_GRAVITY;
-    let mut worst = 0.0f64;
-    for e in &window {
-        let dt = (e["t_ns"].as_i64().unwrap() - t1) as f64 * 1e-9;
-        let z = f(e, "z");
-        let hi = z1 + v1.max(0.0) * dt + 1e-4;
-        let lo = z1 + v1.min(0.0) * dt - 0.5 * g * (1.0 - phi.cos()) * dt * dt - 1e-4;
+    let settled: Vec<&&Value> = window
+        .iter()
+        .filter(|e| (t_ns(e) - t_on) as f64 * 1e-9 >= 1.5)
+        .collect();
+    assert!(
+        !settled.is_empty(),
+        "the failsafe held less than 1.5 s of sim time"
+    );
+    for e in &settled {
+        let (z, tilt) = (f(e, "z"), f(e, "tilt"));
         assert!(
-            (lo..=hi).contains(&z),
-            "failsafe altitude {z:.4} m at +{dt:.2} s out of [{lo:.4}, {hi:.4}] (z1 {z1:.4}, v1 {v1:.4}, tilt ≤ {phi:.4})"
+            (z - hold).abs() < 0.05 && tilt < 5f64.to_radians(),
+            "failsafe at +{:.2} s: altitude {z:.4} m (hold {hold:.4} m), tilt {:.2}°",
+            (t_ns(e) - t_on) as f64 * 1e-9,
+            tilt.to_degrees()
         );
-        worst = worst.max((z - z1).abs());
-        assert!(z > 0.0, "the fly hit the ground in its failsafe");
     }
-    let span = (window.last().unwrap()["t_ns"].as_i64().unwrap() - t1) as f64 * 1e-9;
+    let span = (t_ns(window.last().unwrap()) - t_on) as f64 * 1e-9;
     eprintln!(
-        "failsafe: on {quiet:.2} s after the kill, {span:.2} s held, |Δz| ≤ {worst:.4} m \
-         (z1 {z1:.3} m, v1 {v1:.4} m/s, tilt ≤ {:.2}°)",
-        phi.to_degrees()
+        "failsafe: on {quiet:.2} s after the kill, {span:.2} s held, lowest {lowest:.3} m, \
+         hold altitude {hold:.3} m"
     );
 }
 

@@ -25,6 +25,7 @@ pub mod allocation;
 pub mod attitude;
 pub mod feedback;
 pub mod motor_program;
+pub mod runtime;
 pub mod stability;
 pub mod stage;
 

@@ -34,8 +34,10 @@
 
 pub mod derived;
 mod dynamics;
+pub mod failsafe;
 pub mod params;
 pub mod plant;
+pub mod runtime;
 pub mod stage;
 
 pub use derived::{derive_table_5_2, AttitudeLoopDesign, DerivedParams, PerAxis};

@@ -82,6 +82,10 @@ impl Default for PlantStageParams {
     }
 }
 
+/// What the failsafe applies, for log lines.
+pub const FAILSAFE_WHAT: &str =
+    "hovering: levelling the fly and holding its altitude (on the ground: the resting wrench)";
+
 /// Floor tolerance, m: a fly up to this far below the floor still flies.
 pub const GROUND_TOLERANCE_M: f64 = 5e-3;
 
@@ -328,6 +332,8 @@ pub struct PlantStage {
     lifted_off: bool,
     outcome: Option<Outcome>,
     failsafe: bool,
+    /// The altitude the failsafe holds, m.
+    hold_altitude_m: f64,
 }
 
 impl PlantStage {
@@ -370,6 +376,7 @@ impl PlantStage {
             lifted_off: false,
             outcome: None,
             failsafe: false,
+            hold_altitude_m: 0.0,
         };
         s.reset();
         Ok(s)
@@ -427,9 +434,35 @@ impl PlantStage {
             ),
         }
     }
-    /// Marks the failsafe in the status (the node decides when).
+    /// Marks the failsafe in the status (the runtime decides when). Turned
+    /// on in flight, it holds the altitude of that moment
+    /// ([`crate::failsafe::hold_altitude`]).
     pub fn set_failsafe(&mut self, on: bool) {
+        if on && !self.failsafe {
+            self.hold_altitude_m =
+                crate::failsafe::hold_altitude(Arena::altitude(&self.plant.state().position_ned_m));
+        }
         self.failsafe = on;
+    }
+
+    /// The wrench the plant applies under its failsafe, as a body-FLU
+    /// message: on the ground the resting wrench (the ground holds the fly);
+    /// in flight the hover wrench of [`crate::failsafe::hover_wrench`] for
+    /// the current state, which levels the fly and holds the altitude at
+    /// which the failsafe began.
+    pub fn failsafe_wrench(&self, stamp: Time) -> WrenchStamped {
+        if !self.lifted_off {
+            return self.resting_wrench(stamp);
+        }
+        let w = crate::failsafe::hover_wrench(
+            &self.params.species,
+            &self.plant.state(),
+            self.hold_altitude_m,
+        );
+        WrenchStamped {
+            header: Header::new(stamp, self.params.body_frame.as_str()),
+            wrench: haltere_msgs::Wrench::from_body_frd(&w.force_body_n, &w.torque_body_n_m),
+        }
     }
 
     fn stamp(&self) -> Time {

@@ -16,7 +16,7 @@
 //! * the wrench stamp: `PlantStage::step` does not read it. The free-run
 //!   time rules (not later than the plant's time, then
 //!   `haltere_msgs::stamp_guard`) are applied by the node binary
-//!   (`fly_plant_node`'s private `check_wrench_stamp`), outside this stage,
+//!   (`fly_plant::runtime::check_wrench_stamp`), outside this stage,
 //!   so they cannot be exercised from here.
 //!
 //! `PROPTEST_CASES` cases (default 256, about 0.6 s in the test profile); 10⁴ cases (23 s):

@@ -36,9 +36,13 @@
 //! estimate with the span of its stroke cycle and the stamp of the input Imu
 //! from which it was available.
 //!
+//! **Ready**: once calibrated and subscribed the node publishes one
+//! `LockstepProgress` with `inputs = outputs = 0` (stamp 0: "ready") on
+//! `/lockstep/rate_decoding`, in both modes (the free-run plant's start
+//! barrier waits for it).
+//!
 //! **Lockstep** (`lockstep: true`, `docs/lockstep.md`): lockstep QoS on the
-//! loop topics; once calibrated and subscribed the node publishes one
-//! `LockstepProgress` with `inputs = outputs = 0` (stamp 0: "ready"), then,
+//! loop topics; after the "ready",
 //! after every complete afferent pair and its outputs, one stamped with the
 //! pair's `input_stamp`, `inputs` = pairs decoded so far and `outputs` =
 //! `/haltere/imu` samples published so far.
@@ -233,16 +237,17 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
         ros.publisher::<HaltereRateCycle>("/haltere/rate_cycle", &out_qos)?;
     let (diag_pub, _) =
         ros.publisher::<DiagnosticArray>("/diagnostics", &qos::command_publisher())?;
-    let progress = if lockstep {
-        Some(ros.publisher::<LockstepProgress>("/lockstep/rate_decoding", &out_qos)?)
-    } else {
-        None
-    };
+    // In free-run only the "ready" goes out (transient-local, so that a
+    // plant waiting at its start barrier gets it however late it matches).
+    let progress = Some(
+        ros.publisher::<LockstepProgress>("/lockstep/rate_decoding", &qos::lockstep_publisher())?,
+    );
     ros.log.info(format!(
         "decoding {right_topic} + {left_topic} into {out_topic} and {cycle_topic}{}",
-        match &progress {
-            Some((_, t)) => format!("; lockstep, progress on {t}"),
-            None => String::new(),
+        match (&progress, lockstep) {
+            (Some((_, t)), true) => format!("; lockstep, progress on {t}"),
+            (Some((_, t)), false) => format!("; ready on {t}"),
+            (None, _) => String::new(),
         }
     ));
 
@@ -393,7 +398,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
             )
             .await;
         }
-        if let Some((p, _)) = &progress {
+        if let (Some((p, _)), true) = (&progress, lockstep) {
             if stage.inputs() != pairs_before {
                 let m = progress_msg(input_stamp, &stage, published);
                 publish_logged(p, m, &mut publish_log, &ros.log, "lockstep progress").await;
