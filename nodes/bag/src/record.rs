@@ -37,7 +37,7 @@ use tokio::sync::mpsc;
 
 use crate::cdr::{to_cdr, with_msg_type};
 use crate::metadata::Qos;
-use crate::writer::{BagError, BagSummary, BagWriter, TopicId, WriteSettings};
+use crate::writer::{BagError, BagSummary, BagWriter, WriteSettings};
 use crate::MsgType;
 
 /// Default of [`RecordOptions::flush_interval`]: how often the open chunk
@@ -207,18 +207,44 @@ fn ros<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> BagError + '_ {
     move |e| BagError::Ros(format!("{what}: {e:?}"))
 }
 
-struct Received {
-    topic: TopicId,
-    log_time_ns: u64,
-    cdr: Vec<u8>,
+/// One message as it arrived on a subscription of [`subscribe_cdr`]: the key
+/// given there, the wall-clock receive time and the payload (see the crate
+/// docs, "Payload bytes").
+#[derive(Debug, Clone)]
+pub struct CdrSample<K> {
+    pub key: K,
+    /// ns since the Unix epoch, wall clock, when the sample was taken.
+    pub receive_time_ns: u64,
+    /// CDR payload with its encapsulation header, as the publisher sent it.
+    pub cdr: Vec<u8>,
 }
 
-fn subscribe(
+/// A node for recording-like subscribers (the recorder, the Foxglove
+/// bridge of `haltere launch --foxglove`) on `domain_id`, without rosout;
+/// its spinner runs on the current tokio runtime. Call inside one.
+pub fn subscriber_node(domain_id: u16, node_name: &str) -> Result<Node, BagError> {
+    let context = haltere_ros::dds_context(domain_id).map_err(BagError::Ros)?;
+    let mut node = context
+        .new_node(
+            NodeName::new("/", node_name).map_err(ros("node name"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(ros("create the node"))?;
+    tokio::spawn(node.spinner().map_err(ros("node spinner"))?.spin());
+    Ok(node)
+}
+
+/// Subscribes `name` as type `msg_type` with [`recorder_qos`] and sends
+/// every message that arrives, re-serialised to CDR, to `tx` tagged with
+/// `key`. The receive task ends when `tx`'s receiver is dropped. A message
+/// that cannot be re-serialised is reported on stderr and skipped. Call
+/// inside a tokio runtime.
+pub fn subscribe_cdr<K: Copy + Send + 'static>(
     node: &mut Node,
     name: &str,
     msg_type: MsgType,
-    id: TopicId,
-    tx: mpsc::UnboundedSender<Received>,
+    key: K,
+    tx: mpsc::UnboundedSender<CdrSample<K>>,
 ) -> Result<(), BagError> {
     let parsed = Name::parse(name).map_err(|e| BagError::Ros(format!("topic {name:?}: {e}")))?;
     let (pkg, ty) = msg_type
@@ -236,14 +262,14 @@ fn subscribe(
         tokio::spawn(async move {
             let mut stream = Box::pin(sub.async_stream());
             while let Some(r) = stream.next().await {
-                let log_time_ns = now_ns();
+                let receive_time_ns = now_ns();
                 match r.map_err(|e| format!("{e:?}")).and_then(|(m, _)| to_cdr(&m)) {
                     Ok(cdr) => {
-                        if tx.send(Received { topic: id, log_time_ns, cdr }).is_err() {
+                        if tx.send(CdrSample { key, receive_time_ns, cdr }).is_err() {
                             break;
                         }
                     }
-                    Err(e) => eprintln!("haltere record: {name}: {e}"),
+                    Err(e) => eprintln!("{name}: {e}"),
                 }
             }
         });
@@ -269,19 +295,12 @@ pub async fn record(
         ));
     }
     let mut writer = BagWriter::create_with(&opts.dir, opts.settings.clone())?;
-    let context = haltere_ros::dds_context(opts.domain_id).map_err(BagError::Ros)?;
-    let mut node = context
-        .new_node(
-            NodeName::new("/", &opts.node_name).map_err(ros("node name"))?,
-            NodeOptions::new().enable_rosout(false),
-        )
-        .map_err(ros("create the node"))?;
-    tokio::spawn(node.spinner().map_err(ros("node spinner"))?.spin());
+    let mut node = subscriber_node(opts.domain_id, &opts.node_name)?;
 
     let (tx, mut rx) = mpsc::unbounded_channel();
     for (name, ty) in &opts.topics {
         let id = writer.add_topic(name, *ty, vec![offered_qos(name)])?;
-        subscribe(&mut node, name, *ty, id, tx.clone())?;
+        subscribe_cdr(&mut node, name, *ty, id, tx.clone())?;
     }
     drop(tx);
 
@@ -310,7 +329,7 @@ pub async fn record(
             _ = &mut stop => break,
             r = rx.recv() => match r {
                 Some(m) => {
-                    writer.write(m.topic, m.log_time_ns, m.log_time_ns, &m.cdr)?;
+                    writer.write(m.key, m.receive_time_ns, m.receive_time_ns, &m.cdr)?;
                     dirty = true;
                     log(&writer, &mut logged);
                 }
@@ -333,7 +352,7 @@ pub async fn record(
     }
     // What already arrived is kept.
     while let Ok(m) = rx.try_recv() {
-        writer.write(m.topic, m.log_time_ns, m.log_time_ns, &m.cdr)?;
+        writer.write(m.key, m.receive_time_ns, m.receive_time_ns, &m.cdr)?;
     }
     let summary = writer.finish()?;
     node.stop_spinner();

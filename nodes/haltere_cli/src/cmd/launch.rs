@@ -17,6 +17,11 @@
 //! `scenario: true` in the file (the plant and the behaviour node of
 //! `fly.yaml`), through their `seed` and `scenario_file` parameters, so
 //! that they all fly the same one.
+//!
+//! `--foxglove PORT` also serves the graph's topics to Foxglove over the
+//! Foxglove WebSocket protocol (see [`super::foxglove`]) on 127.0.0.1:PORT,
+//! or on `--foxglove-bind ADDR`; the server is up, or launch has failed
+//! naming the port, before any node starts.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -50,8 +55,24 @@ pub struct LaunchArgs {
     /// Write the ROS 2 launch file of FILE (frontend YAML, for `ros2 launch
     /// haltere_bringup NAME.launch.yaml`) to stdout and exit; the committed
     /// launch_configs/launch/*.launch.yaml are made this way
-    #[arg(long, conflicts_with_all = ["seed", "scenario", "domain_id"])]
+    #[arg(long, conflicts_with_all = ["seed", "scenario", "domain_id", "foxglove"])]
     pub emit_ros_launch: bool,
+    /// Also serve the graph's topics to Foxglove on this port (Foxglove
+    /// app: "Open connection", ws://localhost:PORT; 8765 is the usual one;
+    /// 0: any free port, printed); docs/foxglove.md
+    #[arg(long, value_name = "PORT")]
+    pub foxglove: Option<u16>,
+    /// Address the Foxglove server listens on. Anything but 127.0.0.1 lets
+    /// everyone who can reach it read every served topic: the protocol has
+    /// no authentication
+    #[arg(long, value_name = "ADDR", default_value = super::foxglove::DEFAULT_BIND, requires = "foxglove")]
+    pub foxglove_bind: String,
+    /// A topic to serve to Foxglove (repeatable), TOPIC or
+    /// TOPIC:pkg/msg/Type; default: /clock, /tf, /arena/markers, /fly/odom,
+    /// /fly/imu/truth, /haltere/imu, /fly/state, /diagnostics and the other
+    /// topics of the fly graph
+    #[arg(long = "foxglove-topic", value_name = "TOPIC", requires = "foxglove")]
+    pub foxglove_topics: Vec<String>,
 }
 
 /// A graph description.
@@ -284,6 +305,30 @@ pub fn run(a: LaunchArgs) -> CliResult {
             )));
         }
     }
+    let bridge = match a.foxglove {
+        Some(port) => {
+            let topics = super::foxglove::parse_topics(&a.foxglove_topics)?;
+            let domain_id = haltere_bag::resolve_domain(a.domain_id)
+                .map_err(|e| CliError::Usage(e.to_string()))?;
+            let b = super::foxglove::Bridge::start(&super::foxglove::BridgeOptions {
+                bind: a.foxglove_bind.clone(),
+                port,
+                topics,
+                domain_id,
+            })?;
+            eprintln!(
+                "[launch] foxglove: serving {} topics on {} (Foxglove: Open connection)",
+                if a.foxglove_topics.is_empty() {
+                    super::foxglove::DEFAULT_TOPICS.len()
+                } else {
+                    a.foxglove_topics.len()
+                },
+                b.url
+            );
+            Some(b)
+        }
+        None => None,
+    };
     supervise::install_stop_handler();
     let command = |n: &NodeSpec| {
         let mut cmd = Command::new(node_executable(n));
@@ -411,6 +456,9 @@ pub fn run(a: LaunchArgs) -> CliResult {
                 failed = true;
             }
         }
+    }
+    if let Some(b) = bridge {
+        b.stop();
     }
     if failed {
         Err(CliError::Failed(anyhow::anyhow!(

@@ -5,6 +5,7 @@ mod compare_models;
 mod datasheet;
 mod decode;
 mod error_map;
+mod foxglove;
 mod gyro_eval;
 mod launch;
 mod play;
@@ -39,6 +40,8 @@ pub enum Command {
     Security(security::SecurityArgs),
     /// Start a ROS 2 node graph (launch_configs/*.yaml), prefix its logs, stop it cleanly on SIGINT
     Launch(launch::LaunchArgs),
+    /// Serve the graph's topics to Foxglove (WebSocket, cdr + ros2msg) until SIGINT
+    Foxglove(foxglove::FoxgloveArgs),
     /// Record topics into a rosbag2 directory (metadata.yaml + MCAP) until SIGINT
     Record(record::RecordArgs),
     /// Republish a rosbag2 MCAP directory with its original timing (optionally /clock)
@@ -83,6 +86,7 @@ pub fn run(command: Command) -> CliResult {
         Command::ErrorMap(a) => error_map::run(a),
         Command::Launch(a) => launch::run(a),
         Command::Record(a) => record::run(a),
+        Command::Foxglove(a) => foxglove::run(a),
         Command::Play(a) => play::run(a),
         Command::Reindex(a) => reindex::run(a),
         Command::Security(a) => security::run(a),
