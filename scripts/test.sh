@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # The whole test suite: the Python venv the ROS 2 interop tests need, with the
-# ROS workspace tools (colcon, cmake), and Slurm and MUNGE for the one-node
-# Slurm test (each installed when missing, a no-op when present), then every
-# test of the workspace.
+# ROS workspace tools (colcon, cmake), Slurm and MUNGE for the one-node
+# Slurm test, and the npm packages of the Foxglove client test (each installed
+# when missing, a no-op when present), then every test of the workspace.
 # Extra arguments go to `cargo test`, e.g. `scripts/test.sh -p haltere_sensing`.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 scripts/setup_ros_workspace.sh
 scripts/setup_slurm.sh
+scripts/setup_node.sh
 # The system tests start the node binaries, the `haltere` CLI and the msgs
 # example as separate processes. They never build them (a test that runs
 # `cargo build` is slow and fragile); they take them from the target profile

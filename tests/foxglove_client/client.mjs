@@ -78,10 +78,9 @@ function summarise(schemaName, m) {
 
 function finish() {
   client.close();
-  process.stdout.write(
-    JSON.stringify(out, (_k, v) => (typeof v === "bigint" ? Number(v) : v)) + "\n",
-  );
-  process.exit(0);
+  const text = JSON.stringify(out, (_k, v) => (typeof v === "bigint" ? Number(v) : v)) + "\n";
+  // A pipe is written asynchronously: exit once all of it is out.
+  process.stdout.write(text, () => process.exit(0));
 }
 
 ws.on("upgrade", (res) => {
