@@ -1,6 +1,7 @@
 # ROS 2 package haltere_bringup: installs this folder's launch and params files
-# to share/haltere_bringup/ (docs/ros_workspace.md). Nothing is compiled, so
-# no language is enabled: configuring takes a few seconds.
+# and the Foxglove layout to share/haltere_bringup/ (docs/ros_workspace.md).
+# Nothing is compiled, so no language is enabled: configuring takes a few
+# seconds.
 cmake_minimum_required(VERSION 3.16)
 project(haltere_bringup NONE)
 
@@ -9,7 +10,7 @@ find_package(ament_cmake_core REQUIRED)
 file(GLOB graph_files LIST_DIRECTORIES false "${CMAKE_CURRENT_SOURCE_DIR}/*.yaml")
 install(FILES ${graph_files} DESTINATION share/${PROJECT_NAME})
 install(
-  DIRECTORY launch params presets scenarios security species
+  DIRECTORY foxglove launch params presets scenarios security species
   DESTINATION share/${PROJECT_NAME}
 )
 

@@ -388,3 +388,106 @@ pub fn run(a: FoxgloveArgs) -> CliResult {
     bridge.stop();
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_topics_have_schemas_and_include_the_viewer_topics() {
+        let topics = parse_topics(&[]).unwrap();
+        assert_eq!(topics.len(), DEFAULT_TOPICS.len());
+        for t in [
+            "/tf",
+            "/arena/markers",
+            "/fly/odom",
+            "/fly/imu/truth",
+            "/haltere/imu",
+            "/fly/state",
+            "/diagnostics",
+        ] {
+            assert!(topics.iter().any(|(u, _)| u == t), "{t} not served");
+        }
+        for (t, ty) in &topics {
+            let schema = ty.ros2msg_schema();
+            assert!(!schema.trim().is_empty(), "{t}: empty schema");
+        }
+    }
+
+    #[test]
+    fn unknown_or_repeated_topics_are_refused_naming_them() {
+        let err = |args: &[&str]| {
+            let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+            match parse_topics(&args) {
+                Err(CliError::Usage(e)) => e,
+                other => panic!("{args:?}: {:?}", other.map(|t| t.len())),
+            }
+        };
+        assert!(err(&["/nope"]).contains("/nope: unknown type"));
+        assert!(err(&["/a:foo_msgs/msg/Bar"]).contains("foo_msgs/msg/Bar"));
+        assert!(err(&["/fly/odom", "/fly/odom"]).contains("/fly/odom: given twice"));
+        let ok = parse_topics(&["/x:sensor_msgs/msg/Imu".into()]).unwrap();
+        assert_eq!(ok, vec![("/x".to_owned(), MsgType::Imu)]);
+    }
+
+    /// The committed layout reads topics the bridge serves, and plots each
+    /// haltere rate axis against the truth.
+    #[test]
+    fn the_layout_uses_served_topics_and_plots_haltere_against_truth() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../launch_configs/foxglove/haltere_layout.json"
+        );
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let panels = v["configById"].as_object().unwrap();
+        let served = |path: &str| {
+            DEFAULT_TOPICS
+                .iter()
+                .any(|t| path.split('.').next() == Some(t))
+        };
+        let topics_3d: Vec<&String> = panels["3D!arena"]["topics"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .collect();
+        assert_eq!(topics_3d.len(), 3);
+        for t in topics_3d {
+            assert!(served(t), "3D panel topic {t} is not served");
+        }
+        let mut plots = 0;
+        for axis in ["x", "y", "z"] {
+            let p = panels
+                .values()
+                .find(|p| p["paths"][0]["value"] == format!("/haltere/imu.angular_velocity.{axis}"))
+                .unwrap_or_else(|| panic!("no plot of /haltere/imu axis {axis}"));
+            let paths = p["paths"].as_array().unwrap();
+            assert_eq!(paths.len(), 2);
+            assert_eq!(
+                paths[1]["value"],
+                format!("/fly/imu/truth.angular_velocity.{axis}")
+            );
+            for q in paths {
+                assert!(served(q["value"].as_str().unwrap()));
+            }
+            plots += 1;
+        }
+        assert_eq!(plots, 3);
+        // Every panel of the tree is configured.
+        fn leaves<'a>(n: &'a serde_json::Value, out: &mut Vec<&'a str>) {
+            match n {
+                serde_json::Value::String(s) => out.push(s),
+                _ => {
+                    leaves(&n["first"], out);
+                    leaves(&n["second"], out);
+                }
+            }
+        }
+        let mut ids = Vec::new();
+        leaves(&v["layout"], &mut ids);
+        assert_eq!(ids.len(), panels.len());
+        for id in ids {
+            assert!(panels.contains_key(id), "layout names {id}, not configured");
+        }
+    }
+}
