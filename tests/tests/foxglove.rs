@@ -124,8 +124,8 @@ fn norm(v: [f64; 3]) -> f64 {
 ///   viewer topics are all advertised;
 /// * the markers: a DELETEALL, one cylinder per obstacle of the arena, the
 ///   target and the box;
-/// * the odometry: stamps increasing, log times the sim time (within one
-///   exchange period of the stamp), every decoded sample equal field for
+/// * the odometry: stamps increasing, log times the sim time (the header
+///   stamps), every decoded sample equal field for
 ///   field to the one the recorder got over DDS, and the fly moving as its
 ///   own twist says: the finite-difference velocity of the decoded
 ///   positions equals the body-frame twist rotated by the decoded attitude.
@@ -252,7 +252,6 @@ fn foxglove_client_decodes_the_live_odometry_and_markers_of_a_flight() {
     // The odometry.
     let odom = v["messages"]["/fly/odom"].as_array().unwrap();
     assert!(odom.len() >= 500, "{} odometry messages in 3 s", odom.len());
-    let period_ns = 1_000_000; // the exchange period of fly.params.yaml (1 kHz)
     let mut last = i64::MIN;
     for o in odom {
         let m = &o["msg"];
@@ -261,15 +260,8 @@ fn foxglove_client_decodes_the_live_odometry_and_markers_of_a_flight() {
         let t = stamp_ns(&m["stamp"]);
         assert!(t > last, "stamps not increasing: {t} after {last}");
         last = t;
-        // Log time = sim time of the latest /clock, published with the
-        // same exchange step as the odometry; the two DDS readers may
-        // deliver them a few steps apart.
-        let lag = o["logTime"].as_i64().unwrap() - t;
-        assert!(
-            lag.abs() <= 20 * period_ns,
-            "log time {} vs stamp {t}: not the sim time",
-            o["logTime"]
-        );
+        // Log time = the sim time of the sample, its header stamp.
+        assert_eq!(o["logTime"].as_i64(), Some(t), "log time is not the stamp");
     }
 
     // Equal to what the recorder got over DDS, at the same stamps.

@@ -13,10 +13,13 @@
 //!   `MSG: pkg/Name` block, as in MCAP. A topic of a type the bag crate
 //!   does not know is refused at start-up, naming it.
 //! * **Time**: every message is stamped (its Foxglove log time) with the
-//!   sim time of the latest `/clock`, and the server announces that time to
-//!   clients (capability `time`), as `foxglove_bridge` does with
-//!   `use_sim_time`. Before the first `/clock` (and in a graph without one)
-//!   the wall clock is used.
+//!   sim time of the sample it describes, its `header.stamp` (the first
+//!   transform's for `/tf`, the time itself for `/clock`). A message
+//!   without one (a Twist, `/fly/state`, the markers, which the plant
+//!   stamps 0) gets the sim time of the latest `/clock`. The server
+//!   announces that time to clients (capability `time`), as
+//!   `foxglove_bridge` does with `use_sim_time`. Before the first `/clock`
+//!   (and in a graph without one) the wall clock stands in for it.
 //! * **Latched topics** (`/arena/markers`, published once at start-up) are
 //!   sent again to each client when it subscribes, as a transient-local
 //!   subscription would get them.
@@ -116,6 +119,48 @@ pub fn parse_topics(args: &[String]) -> CliResult<Vec<(String, MsgType)>> {
     Ok(topics)
 }
 
+/// Where the sample time of a `ty` message sits in its CDR payload (bytes
+/// from the start, the 4-byte encapsulation header included): the
+/// `builtin_interfaces/Time` that opens the message (`header.stamp`, or a
+/// Clock's `clock`), or, in a TFMessage, the one that opens its first
+/// transform, after the sequence's u32 length. None for the types without a
+/// stamp, and for MarkerArray (each marker has its own; the plant's are 0).
+fn stamp_offset(ty: MsgType) -> Option<usize> {
+    match ty {
+        MsgType::Twist | MsgType::DiagnosticStatus | MsgType::MarkerArray => None,
+        MsgType::TFMessage => Some(8),
+        _ => Some(4),
+    }
+}
+
+/// The sample time of a `ty` payload, ns (see [`stamp_offset`]); None
+/// without one, for an empty TFMessage, and for a zero or negative time.
+fn sample_time_ns(ty: MsgType, cdr: &[u8]) -> Option<u64> {
+    let at = stamp_offset(ty)?;
+    let little = match cdr.get(..2)? {
+        [0, 1] | [0, 3] => true,
+        [0, 0] | [0, 2] => false,
+        _ => return None,
+    };
+    let word = |i: usize| -> Option<[u8; 4]> { cdr.get(i..i + 4)?.try_into().ok() };
+    let u32_at = |i: usize| {
+        word(i).map(|b| {
+            if little {
+                u32::from_le_bytes(b)
+            } else {
+                u32::from_be_bytes(b)
+            }
+        })
+    };
+    if ty == MsgType::TFMessage && u32_at(4)? == 0 {
+        return None;
+    }
+    let sec = u32_at(at)? as i32 as i64;
+    let nanosec = u32_at(at + 4)? as i64;
+    let ns = sec * 1_000_000_000 + nanosec;
+    (ns > 0).then_some(ns as u64)
+}
+
 fn now_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -209,7 +254,7 @@ impl Bridge {
         let server = runtime
             .block_on(server.start())
             .map_err(|e| bind_error(opts, e))?;
-        let url = format!("ws://{}:{}", opts.bind, server.port());
+        let url = format!("ws://{}", host_port(&opts.bind, server.port()));
 
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
@@ -264,21 +309,29 @@ impl Bridge {
 /// A port in use (or an address that cannot be bound) as an error naming
 /// both.
 fn bind_error(opts: &BridgeOptions, e: foxglove::FoxgloveError) -> CliError {
-    let addr = format!("{}:{}", opts.bind, opts.port);
+    let addr = host_port(&opts.bind, opts.port);
     match e {
         foxglove::FoxgloveError::Bind(io) if io.kind() == std::io::ErrorKind::AddrInUse => {
             CliError::Usage(format!(
-                "--foxglove {}: port {} is already in use on {} ({io}); another Foxglove \
+                "Foxglove server: port {} is already in use on {} ({io}); another Foxglove \
                  bridge or `haltere launch --foxglove` may be running: stop it or choose \
                  another port",
-                opts.port, opts.port, opts.bind
+                opts.port, opts.bind
             ))
         }
         foxglove::FoxgloveError::Bind(io) => CliError::Usage(format!(
-            "--foxglove {}: cannot listen on {addr} ({io}); check --foxglove-bind",
-            opts.port
+            "Foxglove server: cannot listen on {addr} ({io}); check the bind address"
         )),
         e => CliError::Failed(anyhow::anyhow!("Foxglove server on {addr}: {e}")),
+    }
+}
+
+/// `HOST:PORT`, an IPv6 address in brackets.
+fn host_port(host: &str, port: u16) -> String {
+    if host.contains(':') {
+        format!("[{host}]:{port}")
+    } else {
+        format!("{host}:{port}")
     }
 }
 
@@ -330,10 +383,10 @@ async fn forward(
                 }
             }
         }
-        let Some((name, _, ch)) = topics.get(m.key) else {
+        let Some((name, ty, ch)) = topics.get(m.key) else {
             continue;
         };
-        let log_time = match shared.lock() {
+        let latest = match shared.lock() {
             Ok(mut s) => {
                 if is_latched(name) {
                     s.latched.insert(ch.id(), m.cdr.clone());
@@ -342,6 +395,7 @@ async fn forward(
             }
             Err(_) => now_ns(),
         };
+        let log_time = sample_time_ns(*ty, &m.cdr).unwrap_or(latest);
         ch.log_with_meta(&m.cdr, PartialMetadata::with_log_time(log_time));
     }
     node.stop_spinner();
@@ -428,6 +482,83 @@ mod tests {
         assert!(err(&["/fly/odom", "/fly/odom"]).contains("/fly/odom: given twice"));
         let ok = parse_topics(&["/x:sensor_msgs/msg/Imu".into()]).unwrap();
         assert_eq!(ok, vec![("/x".to_owned(), MsgType::Imu)]);
+    }
+
+    /// The sample time is where [`stamp_offset`] says for every type: the
+    /// first field of the definition is the stamp (a Header or a Time), or
+    /// the first transform's; and it reads back from real payloads.
+    #[test]
+    fn the_sample_time_is_read_from_the_stamp_of_every_type() {
+        assert_eq!(MsgType::ALL.len(), 16);
+        for ty in MsgType::ALL {
+            // The first field: the first line that is not a comment.
+            let first = ty
+                .definition()
+                .lines()
+                .map(str::trim)
+                .find(|l| !l.is_empty() && !l.starts_with('#'))
+                .unwrap_or("");
+            let want = if first.starts_with("std_msgs/Header ")
+                || first.starts_with("builtin_interfaces/Time ")
+            {
+                Some(4)
+            } else if first.starts_with("geometry_msgs/TransformStamped[] ") {
+                Some(8)
+            } else {
+                None
+            };
+            // The markers carry per-marker stamps only.
+            let want = if ty == MsgType::MarkerArray {
+                None
+            } else {
+                want
+            };
+            assert_eq!(stamp_offset(ty), want, "{}: {first}", ty.ros_name());
+        }
+        use haltere_bag::cdr::to_cdr;
+        use haltere_msgs::{Header, Time};
+        let t = Time {
+            sec: 3,
+            nanosec: 250_000_001,
+        };
+        let ns = 3_250_000_001;
+        let header = Header::new(t, "odom");
+        let imu = haltere_msgs::Imu {
+            header: header.clone(),
+            ..Default::default()
+        };
+        assert_eq!(
+            sample_time_ns(MsgType::Imu, &to_cdr(&imu).unwrap()),
+            Some(ns)
+        );
+        let odom = haltere_msgs::Odometry {
+            header: header.clone(),
+            ..Default::default()
+        };
+        assert_eq!(
+            sample_time_ns(MsgType::Odometry, &to_cdr(&odom).unwrap()),
+            Some(ns)
+        );
+        let clock = haltere_msgs::Clock { clock: t };
+        assert_eq!(
+            sample_time_ns(MsgType::Clock, &to_cdr(&clock).unwrap()),
+            Some(ns)
+        );
+        let mut tf = haltere_msgs::TFMessage::default();
+        assert_eq!(
+            sample_time_ns(MsgType::TFMessage, &to_cdr(&tf).unwrap()),
+            None
+        );
+        tf.transforms.push(haltere_msgs::TransformStamped {
+            header,
+            ..Default::default()
+        });
+        assert_eq!(
+            sample_time_ns(MsgType::TFMessage, &to_cdr(&tf).unwrap()),
+            Some(ns)
+        );
+        let zero = haltere_msgs::Imu::default();
+        assert_eq!(sample_time_ns(MsgType::Imu, &to_cdr(&zero).unwrap()), None);
     }
 
     /// The committed layout reads topics the bridge serves, and plots each
