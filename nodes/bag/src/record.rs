@@ -237,9 +237,10 @@ pub fn subscriber_node(domain_id: u16, node_name: &str) -> Result<Node, BagError
 /// Subscribes `name` as type `msg_type` with [`recorder_qos`] and sends
 /// every message that arrives, re-serialised to CDR, to `tx` tagged with
 /// `key`. The receive task ends when `tx`'s receiver is dropped. A message
-/// that cannot be re-serialised is reported on stderr and skipped. Call
-/// inside a tokio runtime.
+/// that cannot be received or re-serialised is reported on stderr, after
+/// `who: `, and skipped. Call inside a tokio runtime.
 pub fn subscribe_cdr<K: Copy + Send + 'static>(
+    who: &'static str,
     node: &mut Node,
     name: &str,
     msg_type: MsgType,
@@ -269,7 +270,7 @@ pub fn subscribe_cdr<K: Copy + Send + 'static>(
                             break;
                         }
                     }
-                    Err(e) => eprintln!("{name}: {e}"),
+                    Err(e) => eprintln!("{who}: {name}: {e}"),
                 }
             }
         });
@@ -300,7 +301,7 @@ pub async fn record(
     let (tx, mut rx) = mpsc::unbounded_channel();
     for (name, ty) in &opts.topics {
         let id = writer.add_topic(name, *ty, vec![offered_qos(name)])?;
-        subscribe_cdr(&mut node, name, *ty, id, tx.clone())?;
+        subscribe_cdr("haltere record", &mut node, name, *ty, id, tx.clone())?;
     }
     drop(tx);
 

@@ -71,6 +71,9 @@ pub const DEFAULT_TOPICS: [&str; 16] = [
     "/haltere/right/state",
 ];
 
+/// The prefix of the bridge's messages on stderr.
+const WHO: &str = "haltere foxglove";
+
 /// The server's announced time is refreshed at most this often, ns of sim
 /// time.
 const TIME_BROADCAST_PERIOD_NS: u64 = 10_000_000;
@@ -353,11 +356,12 @@ async fn forward(
     // /clock drives the log time even when it is not served.
     const CLOCK: usize = usize::MAX;
     if !topics.iter().any(|(t, _, _)| t == "/clock") {
-        subscribe_cdr(&mut node, "/clock", MsgType::Clock, CLOCK, tx.clone())
+        subscribe_cdr(WHO, &mut node, "/clock", MsgType::Clock, CLOCK, tx.clone())
             .map_err(|e| e.to_string())?;
     }
     for (i, (name, ty, _)) in topics.iter().enumerate() {
-        subscribe_cdr(&mut node, name, *ty, i, tx.clone()).map_err(|e| format!("{name}: {e}"))?;
+        subscribe_cdr(WHO, &mut node, name, *ty, i, tx.clone())
+            .map_err(|e| format!("{name}: {e}"))?;
     }
     drop(tx);
     let _ = ready.send(Ok(()));
