@@ -22,7 +22,7 @@
 //! dithering (docs/chapter5.md), the others chosen by hand. The first
 //! hand-chosen set is [`BehaviourParams::first_guess`].
 
-use haltere_frames::FieldError;
+use haltere_frames::{check_non_negative, check_positive, FieldError};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -135,20 +135,10 @@ impl BehaviourParams {
             ("g_sr_per_m", self.g_sr_per_m),
         ];
         for (field, v) in positive {
-            if !v.is_finite() {
-                return Err(FieldError::new(field, format!("{v} is not finite")));
-            }
-            if v <= 0.0 {
-                return Err(FieldError::new(field, format!("must be > 0, got {v}")));
-            }
+            check_positive(field, v)?;
         }
         for (field, v) in [("g1", self.g1), ("g2", self.g2), ("g3", self.g3)] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(FieldError::new(
-                    field,
-                    format!("must be finite and >= 0, got {v}"),
-                ));
-            }
+            check_non_negative(field, v)?;
         }
         if !(self.takeoff_activation > 0.0 && self.takeoff_activation < 1.0) {
             return Err(FieldError::new(

@@ -14,7 +14,7 @@
 //! ψ_d = atan2(d_e, d_n) and `k = twist_yaw_gain_per_s`. It says what the
 //! fly wants; the controller reads the Twist only when no NavCommand comes.
 
-use haltere_frames::FieldError;
+use haltere_frames::{check_positive, FieldError};
 use haltere_msgs::stamp_guard::StampGuard;
 use haltere_msgs::validate::check_stamp;
 use haltere_msgs::{Header, NavCommand, Odometry, Twist, Vector3};
@@ -54,12 +54,7 @@ impl BehaviourStageParams {
             ("twist_speed_m_s", self.twist_speed_m_s),
             ("twist_yaw_gain_per_s", self.twist_yaw_gain_per_s),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(FieldError::new(
-                    field,
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
+            check_positive(field, v)?;
         }
         Ok(())
     }

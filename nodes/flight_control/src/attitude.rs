@@ -52,7 +52,7 @@
 use fly_plant::{DerivedParams, PerAxis, Species, Wrench, STANDARD_GRAVITY};
 
 use crate::motor_program::{AxisModel, BodyModel, MotorProgramParams, Saccade};
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_non_negative, check_positive, BodyFrd, FieldError};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -144,14 +144,10 @@ impl ControlParams {
         let axes = |name: &str, v: &PerAxis, strict: bool| -> Result<(), FieldError> {
             for (axis, x) in [("roll", v.roll), ("pitch", v.pitch), ("yaw", v.yaw)] {
                 let field = format!("{name}.{axis}");
-                if !x.is_finite() {
-                    return Err(err(&field, format!("{x} is not finite")));
-                }
-                if (strict && x <= 0.0) || x < 0.0 {
-                    return Err(err(
-                        &field,
-                        format!("must be {} 0, got {x}", if strict { ">" } else { ">=" }),
-                    ));
+                if strict {
+                    check_positive(&field, x)?;
+                } else {
+                    check_non_negative(&field, x)?;
                 }
             }
             Ok(())
@@ -167,18 +163,14 @@ impl ControlParams {
             ("saccade.bank_threshold_deg", s.bank_threshold_deg),
             ("saccade.max_bank_deg", s.max_bank_deg),
         ] {
-            if !v.is_finite() || v <= 0.0 {
-                return Err(err(field, format!("must be finite and > 0, got {v}")));
-            }
+            check_positive(field, v)?;
         }
         for (field, v) in [
             ("saccade.bank_gain", s.bank_gain),
             ("saccade.hold_time_s", s.hold_time_s),
             ("saccade.hold_activation", s.hold_activation),
         ] {
-            if !v.is_finite() || v < 0.0 {
-                return Err(err(field, format!("must be finite and >= 0, got {v}")));
-            }
+            check_non_negative(field, v)?;
         }
         s.motor_program
             .validate()

@@ -52,7 +52,7 @@
 //! nominal one brakes the turn more and gives smaller saccades, a lower one
 //! larger saccades — Bender and Dickinson's finding.
 
-use haltere_frames::FieldError;
+use haltere_frames::{check_non_negative, check_positive, FieldError};
 use serde::{Deserialize, Serialize};
 
 /// How large heading errors are turned.
@@ -135,12 +135,7 @@ impl MotorProgramParams {
             ("max_amplitude_deg", self.max_amplitude_deg),
             ("drive", self.drive),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(FieldError::new(
-                    field,
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
+            check_positive(field, v)?;
         }
         for (field, v) in [
             ("refractory_s", self.refractory_s),
@@ -152,12 +147,7 @@ impl MotorProgramParams {
             ("muscle_time_constant_s", self.muscle_time_constant_s),
             ("feedback_delay_s", self.feedback_delay_s),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(FieldError::new(
-                    field,
-                    format!("must be finite and >= 0, got {v}"),
-                ));
-            }
+            check_non_negative(field, v)?;
         }
         if self.max_amplitude_deg >= 180.0 || self.max_roll_deg >= 90.0 {
             return Err(FieldError::new(

@@ -29,7 +29,7 @@
 
 use fly_plant::{AttitudeLoopDesign, PerAxis, Species, Wrench, STANDARD_GRAVITY};
 use haltere_frames::haltere::HalterePairFrames;
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_positive, BodyFrd, FieldError};
 use haltere_msgs::stamp_guard::{StampGuard, StampRejected};
 use haltere_msgs::{
     ControlDebug, Header, Imu, NavCommand, Odometry, Time, Twist, Vector3, WrenchStamped,
@@ -99,12 +99,7 @@ impl ControlStageParams {
                 format!("must lie strictly between 0 and π/2 rad, got {a}"),
             ));
         }
-        if !(self.command_timeout_s.is_finite() && self.command_timeout_s > 0.0) {
-            return Err(FieldError::new(
-                "command_timeout_s",
-                "must be finite and > 0",
-            ));
-        }
+        check_positive("command_timeout_s", self.command_timeout_s)?;
         if self.body_frame.trim().is_empty() {
             return Err(FieldError::new("body_frame", "must not be empty"));
         }

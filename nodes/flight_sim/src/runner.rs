@@ -306,9 +306,7 @@ fn validate(cfg: &SimConfig) -> Result<(), SimError> {
     if cfg.exchange_substeps == 0 {
         return Err(SimError::new("exchange_substeps", "must be at least 1"));
     }
-    if !(cfg.record_interval_s.is_finite() && cfg.record_interval_s > 0.0) {
-        return Err(SimError::new("record_interval_s", "must be finite and > 0"));
-    }
+    haltere_frames::check_positive("record_interval_s", cfg.record_interval_s)?;
     if !(cfg.divergence_rate_factor.is_finite() && cfg.divergence_rate_factor > 1.0) {
         return Err(SimError::new(
             "divergence_rate_factor",

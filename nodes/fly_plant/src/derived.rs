@@ -14,10 +14,10 @@
 //!
 //! with `ω_n = 2π · 5 Hz` and `ζ = 0.5` by default (Table 5-2).
 
-use haltere_frames::{hz_to_rad_s, BodyFrd};
+use haltere_frames::{check_positive, check_range, hz_to_rad_s, BodyFrd, FieldError};
 use serde::{Deserialize, Serialize};
 
-use crate::params::{check_positive, ParamError, Species};
+use crate::params::Species;
 
 /// One value per body axis: roll (x1), pitch (x2), yaw (x3), body frame FRD.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -65,7 +65,7 @@ impl PerAxis {
     }
 
     /// Validates each component as `> 0`; fields are named `prefix.roll` etc.
-    pub fn validate_positive(&self, prefix: &str) -> Result<(), ParamError> {
+    pub fn validate_positive(&self, prefix: &str) -> Result<(), FieldError> {
         check_positive(&format!("{prefix}.roll"), self.roll)?;
         check_positive(&format!("{prefix}.pitch"), self.pitch)?;
         check_positive(&format!("{prefix}.yaw"), self.yaw)
@@ -97,19 +97,11 @@ impl Default for AttitudeLoopDesign {
 
 impl AttitudeLoopDesign {
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         check_positive("natural_frequency_hz", self.natural_frequency_hz)?;
         check_positive("damping_ratio", self.damping_ratio)?;
         check_positive("aero_damping_share", self.aero_damping_share)?;
-        if self.aero_damping_share > 1.0 {
-            return Err(ParamError::OutOfRange {
-                field: "aero_damping_share".to_owned(),
-                value: self.aero_damping_share,
-                min: 0.0,
-                max: 1.0,
-            });
-        }
-        Ok(())
+        check_range("aero_damping_share", self.aero_damping_share, 0.0..=1.0)
     }
 }
 
@@ -148,7 +140,7 @@ pub struct DerivedParams {
 pub fn derive_table_5_2(
     species: &Species,
     design: &AttitudeLoopDesign,
-) -> Result<DerivedParams, ParamError> {
+) -> Result<DerivedParams, FieldError> {
     species.validate()?;
     design.validate()?;
     let j = PerAxis {
@@ -181,7 +173,7 @@ pub fn derive_table_5_2(
 
 impl Species {
     /// Shorthand for [`derive_table_5_2`].
-    pub fn derive(&self, design: &AttitudeLoopDesign) -> Result<DerivedParams, ParamError> {
+    pub fn derive(&self, design: &AttitudeLoopDesign) -> Result<DerivedParams, FieldError> {
         derive_table_5_2(self, design)
     }
 }

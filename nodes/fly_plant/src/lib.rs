@@ -42,7 +42,7 @@ pub mod stage;
 
 pub use derived::{derive_table_5_2, AttitudeLoopDesign, DerivedParams, PerAxis};
 pub use dynamics::gyroscopic_terms_5_2;
-pub use params::{Flapping, Inertia, ParamError, SaccadeStats, Species, STANDARD_GRAVITY};
+pub use params::{Flapping, Inertia, SaccadeStats, Species, SpeciesLoadError, STANDARD_GRAVITY};
 pub use plant::{
     FlyPlant, Integrator, MuscleResponse, PlantError, PlantParams, RigidBodyState,
     RotationalDragLaw, StepOutput, Wrench,

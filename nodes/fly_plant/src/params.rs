@@ -6,6 +6,7 @@
 
 use std::path::Path;
 
+use haltere_frames::{check_finite, check_positive, check_range, FieldError};
 use nalgebra::{Matrix3, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
@@ -13,30 +14,12 @@ use serde::{Deserialize, Serialize};
 /// accelerations of Table 5-1, given in g, into m/s²).
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
-/// A parameter that failed validation or could not be read. Every variant
-/// names the offending field with its path, e.g. `inertia.ixx`.
+/// A species preset that could not be read, parsed or validated.
 #[derive(Debug, thiserror::Error)]
-pub enum ParamError {
-    /// A value is NaN or ±∞.
-    #[error("{field}: value {value} is not finite")]
-    NonFinite { field: String, value: f64 },
-    /// A value that must be strictly positive is not.
-    #[error("{field}: must be > 0, got {value}")]
-    NotPositive { field: String, value: f64 },
-    /// A value that must be non-negative is negative.
-    #[error("{field}: must be >= 0, got {value}")]
-    Negative { field: String, value: f64 },
-    /// A value lies outside its admissible range.
-    #[error("{field}: {value} is outside [{min}, {max}]")]
-    OutOfRange {
-        field: String,
-        value: f64,
-        min: f64,
-        max: f64,
-    },
-    /// The inertia tensor (B-6) is not a physical rigid-body inertia.
-    #[error("{field}: {reason}")]
-    Inertia { field: String, reason: String },
+pub enum SpeciesLoadError {
+    /// A value failed validation; the error names the field, e.g. `inertia.ixx`.
+    #[error(transparent)]
+    Invalid(#[from] FieldError),
     /// The YAML text could not be parsed into the typed struct.
     #[error("cannot parse species YAML: {0}")]
     Yaml(#[from] serde_norway::Error),
@@ -47,44 +30,6 @@ pub enum ParamError {
         #[source]
         source: std::io::Error,
     },
-}
-
-/// Checks that `value` is finite and `> 0`.
-pub(crate) fn check_positive(field: &str, value: f64) -> Result<(), ParamError> {
-    check_finite(field, value)?;
-    if value > 0.0 {
-        Ok(())
-    } else {
-        Err(ParamError::NotPositive {
-            field: field.to_owned(),
-            value,
-        })
-    }
-}
-
-/// Checks that `value` is finite and `>= 0`.
-pub(crate) fn check_non_negative(field: &str, value: f64) -> Result<(), ParamError> {
-    check_finite(field, value)?;
-    if value >= 0.0 {
-        Ok(())
-    } else {
-        Err(ParamError::Negative {
-            field: field.to_owned(),
-            value,
-        })
-    }
-}
-
-/// Checks that `value` is finite.
-pub(crate) fn check_finite(field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(ParamError::NonFinite {
-            field: field.to_owned(),
-            value,
-        })
-    }
 }
 
 /// Rigid-body inertia about the centre of mass, body frame FRD, kg·m².
@@ -145,7 +90,7 @@ impl Inertia {
     /// Requires: every entry finite, `Ixx, Iyy, Izz > 0`, the matrix positive
     /// definite, and its principal moments satisfying the triangle inequality
     /// `λ_i ≤ λ_j + λ_k` that every real mass distribution obeys.
-    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+    pub fn validate(&self, prefix: &str) -> Result<(), FieldError> {
         check_positive(&format!("{prefix}.ixx"), self.ixx)?;
         check_positive(&format!("{prefix}.iyy"), self.iyy)?;
         check_positive(&format!("{prefix}.izz"), self.izz)?;
@@ -156,25 +101,25 @@ impl Inertia {
         let mut l = [eig[0], eig[1], eig[2]];
         l.sort_by(f64::total_cmp);
         if l[0] <= 0.0 {
-            return Err(ParamError::Inertia {
-                field: prefix.to_owned(),
-                reason: format!(
+            return Err(FieldError::new(
+                prefix,
+                format!(
                     "matrix (B-6) is not positive definite (principal moments {:.4e}, {:.4e}, {:.4e} kg·m²)",
                     l[0], l[1], l[2]
                 ),
-            });
+            ));
         }
         // Largest principal moment may not exceed the sum of the other two
         // (relative slack for rounding of the given numbers).
         if l[2] > (l[0] + l[1]) * (1.0 + 1e-9) {
-            return Err(ParamError::Inertia {
-                field: prefix.to_owned(),
-                reason: format!(
+            return Err(FieldError::new(
+                prefix,
+                format!(
                     "principal moments {:.4e}, {:.4e}, {:.4e} kg·m² violate the triangle inequality \
                      (largest > sum of the other two): no rigid body has this inertia",
                     l[0], l[1], l[2]
                 ),
-            });
+            ));
         }
         Ok(())
     }
@@ -218,7 +163,7 @@ pub struct Flapping {
 
 impl Flapping {
     /// Checks every field; `prefix` is the field path used in errors.
-    pub fn validate(&self, prefix: &str) -> Result<(), ParamError> {
+    pub fn validate(&self, prefix: &str) -> Result<(), FieldError> {
         check_positive(
             &format!("{prefix}.wing_beat_frequency_hz"),
             self.wing_beat_frequency_hz,
@@ -229,14 +174,11 @@ impl Flapping {
         )?;
         let a = self.haltere_stroke_amplitude_rad;
         check_positive(&format!("{prefix}.haltere_stroke_amplitude_rad"), a)?;
-        if a > std::f64::consts::PI {
-            return Err(ParamError::OutOfRange {
-                field: format!("{prefix}.haltere_stroke_amplitude_rad"),
-                value: a,
-                min: 0.0,
-                max: std::f64::consts::PI,
-            });
-        }
+        check_range(
+            &format!("{prefix}.haltere_stroke_amplitude_rad"),
+            a,
+            0.0..=std::f64::consts::PI,
+        )?;
         if let Some(l) = self.haltere_length_m {
             check_positive(&format!("{prefix}.haltere_length_m"), l)?;
         }
@@ -308,16 +250,16 @@ impl Species {
     }
 
     /// Parses a species preset from YAML and validates it.
-    pub fn from_yaml_str(text: &str) -> Result<Self, ParamError> {
+    pub fn from_yaml_str(text: &str) -> Result<Self, SpeciesLoadError> {
         let s: Species = serde_norway::from_str(text)?;
         s.validate()?;
         Ok(s)
     }
 
     /// Reads, parses and validates a species preset file.
-    pub fn from_yaml_file(path: impl AsRef<Path>) -> Result<Self, ParamError> {
+    pub fn from_yaml_file(path: impl AsRef<Path>) -> Result<Self, SpeciesLoadError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io {
+        let text = std::fs::read_to_string(path).map_err(|source| SpeciesLoadError::Io {
             path: path.display().to_string(),
             source,
         })?;
@@ -325,7 +267,7 @@ impl Species {
     }
 
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), FieldError> {
         check_positive("mass_kg", self.mass_kg)?;
         self.inertia.validate("inertia")?;
         check_positive(
@@ -354,12 +296,13 @@ impl Species {
             check_positive("saccade.min_duration_s", s.min_duration_s)?;
             check_positive("saccade.max_duration_s", s.max_duration_s)?;
             if s.max_duration_s < s.min_duration_s {
-                return Err(ParamError::OutOfRange {
-                    field: "saccade.max_duration_s".to_owned(),
-                    value: s.max_duration_s,
-                    min: s.min_duration_s,
-                    max: f64::INFINITY,
-                });
+                return Err(FieldError::new(
+                    "saccade.max_duration_s",
+                    format!(
+                        "must be ≥ saccade.min_duration_s ({}), got {}",
+                        s.min_duration_s, s.max_duration_s
+                    ),
+                ));
             }
         }
         Ok(())

@@ -3,13 +3,11 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use haltere_frames::BodyFrd;
+use haltere_frames::{check_finite, check_non_negative, check_positive, BodyFrd, FieldError};
 
 use crate::derived::{DerivedParams, PerAxis};
 use crate::dynamics::{self, Model, FORCE, N, POS, QUAT, RATE, TORQUE, VEL, X};
-use crate::params::{
-    check_finite, check_non_negative, Inertia, ParamError, Species, STANDARD_GRAVITY,
-};
+use crate::params::{Inertia, Species, STANDARD_GRAVITY};
 
 /// Time-integration scheme of [`FlyPlant::step`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -103,8 +101,8 @@ impl PlantParams {
     }
 
     /// Checks every field; the error names the first bad one.
-    pub fn validate(&self) -> Result<(), ParamError> {
-        crate::params::check_positive("mass_kg", self.mass_kg)?;
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check_positive("mass_kg", self.mass_kg)?;
         self.inertia.validate("inertia")?;
         check_non_negative("gravity_m_s2", self.gravity_m_s2)?;
         check_non_negative("drag_coeff_n_per_m2_s2", self.drag_coeff_n_per_m2_s2)?;
@@ -280,7 +278,7 @@ pub struct StepOutput {
 pub enum PlantError {
     /// Invalid parameters.
     #[error("invalid plant parameters: {0}")]
-    Params(#[from] ParamError),
+    Params(#[from] FieldError),
     /// A commanded wrench component is NaN or ±∞.
     #[error("commanded wrench {field} is not finite ({value})")]
     NonFiniteInput { field: &'static str, value: f64 },

@@ -30,7 +30,7 @@
 //! works in FRD/NED. Conversions go through `haltere_msgs` → `haltere_frames`.
 
 use behaviour::{Arena, ArenaEvent, Scenario};
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_non_negative, BodyFrd, FieldError};
 use haltere_msgs::{
     DiagnosticStatus, Header, Imu, Odometry, Point, Pose, PoseWithCovariance, Quaternion, Time,
     Twist, TwistWithCovariance, Vector3, WrenchStamped,
@@ -116,12 +116,7 @@ impl PlantStageParams {
         if self.exchange_substeps == 0 {
             return Err(FieldError::new("exchange_substeps", "must be ≥ 1"));
         }
-        if !(self.muscle_time_constant_s.is_finite() && self.muscle_time_constant_s >= 0.0) {
-            return Err(FieldError::new(
-                "muscle_time_constant_s",
-                "must be finite and ≥ 0",
-            ));
-        }
+        check_non_negative("muscle_time_constant_s", self.muscle_time_constant_s)?;
         if !(self.divergence_rate_factor.is_finite() && self.divergence_rate_factor > 1.0) {
             return Err(FieldError::new(
                 "divergence_rate_factor",

@@ -248,7 +248,7 @@ fn bad_yaml_is_refused_naming_the_field() {
     let nan = text.replace("mass_kg: 1.0e-4", "mass_kg: .nan");
     let e = Species::from_yaml_str(&nan).unwrap_err();
     assert!(
-        e.to_string().contains("mass_kg") && e.to_string().contains("not finite"),
+        e.to_string().contains("mass_kg") && e.to_string().contains("must be finite"),
         "{e}"
     );
     let typo = text.replace("max_vertical_speed_m_s", "max_vertical_sped_m_s");

@@ -8,7 +8,7 @@ use behaviour::{GeneratorParams, Scenario};
 use fly_plant::runtime::{FreeRunParams, LockstepParams, Mode, StartParams};
 use fly_plant::stage::{PlantStage, PlantStageParams};
 use fly_plant::{AttitudeLoopDesign, Integrator, Species};
-use haltere_ros::params::FieldError;
+use haltere_ros::params::{check_non_negative, check_positive, FieldError};
 use haltere_ros::NodeParams;
 use serde::{Deserialize, Serialize};
 
@@ -86,18 +86,6 @@ impl Default for PlantNodeParams {
     }
 }
 
-/// A finite, strictly positive value or the field's error.
-fn positive(field: &str, v: f64) -> Result<(), FieldError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 /// The scenario of `scenario_file`, or the random arena of `seed`.
 pub fn load_scenario(scenario_file: &str, seed: u64) -> Result<Scenario, FieldError> {
     if scenario_file.trim().is_empty() {
@@ -170,21 +158,15 @@ impl NodeParams for PlantNodeParams {
         if self.seed > i64::MAX as u64 {
             return Err(FieldError::new("seed", "must fit in a ROS integer (int64)"));
         }
-        positive("real_time_factor", self.real_time_factor)?;
-        positive("viewer_rate_hz", self.viewer_rate_hz)?;
-        positive("wrench_timeout_s", self.wrench_timeout_s)?;
-        positive("lockstep.start_timeout_s", self.lockstep.start_timeout_s)?;
-        positive("lockstep.step_timeout_s", self.lockstep.step_timeout_s)?;
-        positive("lockstep.clock_rate_hz", self.lockstep.clock_rate_hz)?;
-        positive("start.timeout_s", self.start.timeout_s)?;
-        positive("start.republish_s", self.start.republish_s)?;
-        let l = self.lockstep.end_linger_s;
-        if !(l.is_finite() && l >= 0.0) {
-            return Err(FieldError::new(
-                "lockstep.end_linger_s",
-                format!("must be finite and ≥ 0, got {l}"),
-            ));
-        }
+        check_positive("real_time_factor", self.real_time_factor)?;
+        check_positive("viewer_rate_hz", self.viewer_rate_hz)?;
+        check_positive("wrench_timeout_s", self.wrench_timeout_s)?;
+        check_positive("lockstep.start_timeout_s", self.lockstep.start_timeout_s)?;
+        check_positive("lockstep.step_timeout_s", self.lockstep.step_timeout_s)?;
+        check_positive("lockstep.clock_rate_hz", self.lockstep.clock_rate_hz)?;
+        check_positive("start.timeout_s", self.start.timeout_s)?;
+        check_positive("start.republish_s", self.start.republish_s)?;
+        check_non_negative("lockstep.end_linger_s", self.lockstep.end_linger_s)?;
         // Reads the scenario and species files: a bad file stops the node
         // at start-up, naming the parameter.
         self.build().map(|_| ())

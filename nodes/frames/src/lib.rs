@@ -32,7 +32,9 @@
 //!
 //! # Shared types
 //! [`BodyRates`] (W and dW/dt, FRD) is the input of every haltere model;
-//! [`FieldError`] is the one validation error of every parameter struct.
+//! [`FieldError`] is the one validation error of every parameter struct;
+//! [`check_finite`], [`check_positive`], [`check_non_negative`] and
+//! [`check_range`] are the "finite and in range" checks that make one.
 
 pub mod haltere;
 
@@ -96,6 +98,60 @@ impl FieldError {
     /// `haltere.validate().map_err(FieldError::nested("haltere"))`.
     pub fn nested(prefix: &str) -> impl Fn(FieldError) -> FieldError + '_ {
         move |e| e.within(prefix)
+    }
+}
+
+/// `v` finite (not NaN, not ±∞), or `field: must be finite, got {v}`.
+pub fn check_finite(field: &str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(FieldError::new(field, format!("must be finite, got {v}")))
+    }
+}
+
+/// `v` finite and `> 0`, or `field: must be finite and > 0, got {v}`.
+pub fn check_positive(field: &str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+/// `v` finite and `≥ 0`, or `field: must be finite and ≥ 0, got {v}`.
+pub fn check_non_negative(field: &str, v: f64) -> Result<(), FieldError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("must be finite and ≥ 0, got {v}"),
+        ))
+    }
+}
+
+/// `v` finite and in the closed interval `[lo, hi]`, or
+/// `field: must be finite and in [lo, hi], got {v}`.
+pub fn check_range(
+    field: &str,
+    v: f64,
+    range: std::ops::RangeInclusive<f64>,
+) -> Result<(), FieldError> {
+    if v.is_finite() && range.contains(&v) {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!(
+                "must be finite and in [{}, {}], got {v}",
+                range.start(),
+                range.end()
+            ),
+        ))
     }
 }
 
@@ -224,6 +280,42 @@ mod tests {
                 .field,
             "campaniform.count"
         );
+    }
+
+    #[test]
+    fn checks_accept_the_bounds_and_refuse_nan_and_infinities() {
+        let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        assert_eq!(bad.len(), 3);
+        for v in bad {
+            for e in [
+                check_finite("x", v),
+                check_positive("x", v),
+                check_non_negative("x", v),
+                check_range("x", v, f64::NEG_INFINITY..=f64::INFINITY),
+            ] {
+                let e = e.unwrap_err();
+                assert_eq!(e.field, "x");
+                assert!(e.reason.contains(&v.to_string()), "{e}");
+            }
+        }
+        assert_eq!(check_finite("x", -1e300), Ok(()));
+
+        assert_eq!(check_positive("p", f64::MIN_POSITIVE), Ok(()));
+        let e = check_positive("p", 0.0).unwrap_err();
+        assert_eq!(e.to_string(), "p: must be finite and > 0, got 0");
+        assert!(check_positive("p", -1.0).is_err());
+
+        assert_eq!(check_non_negative("n", 0.0), Ok(()));
+        assert_eq!(check_non_negative("n", -0.0), Ok(()));
+        let e = check_non_negative("n", -1e-300).unwrap_err();
+        assert_eq!(e.field, "n");
+        assert!(e.reason.starts_with("must be finite and ≥ 0"), "{e}");
+
+        assert_eq!(check_range("r", 0.0, 0.0..=1.0), Ok(()));
+        assert_eq!(check_range("r", 1.0, 0.0..=1.0), Ok(()));
+        assert!(check_range("r", -1e-12, 0.0..=1.0).is_err());
+        let e = check_range("r", 1.5, 0.0..=1.0).unwrap_err();
+        assert_eq!(e.to_string(), "r: must be finite and in [0, 1], got 1.5");
     }
 
     #[test]

@@ -53,7 +53,7 @@
 //! Thresholds are clamped at 0 so that no sensillum responds to compression.
 
 use haltere_frames::haltere::mirrored_deflection;
-use haltere_frames::{FieldError, Side};
+use haltere_frames::{check_finite, check_non_negative, FieldError, Side};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
@@ -170,12 +170,7 @@ impl CampaniformParams {
                 ),
             ));
         }
-        if !self.threshold_max.is_finite() {
-            return Err(FieldError::new(
-                "threshold_max",
-                format!("must be finite, got {}", self.threshold_max),
-            ));
-        }
+        check_finite("threshold_max", self.threshold_max)?;
         if self.threshold_max <= self.threshold_min {
             return Err(FieldError::new(
                 "threshold_max",
@@ -192,12 +187,7 @@ impl CampaniformParams {
                     ("stochastic.noise.half_width", half_width)
                 }
             };
-            if !v.is_finite() || v < 0.0 {
-                return Err(FieldError::new(
-                    field,
-                    format!("must be finite and ≥ 0 rad, got {v}"),
-                ));
-            }
+            check_non_negative(field, v)?;
         }
         Ok(())
     }

@@ -10,7 +10,7 @@ use crate::midstroke::{
     pair_features, pair_features_batch, AveragingWindow, MidstrokeCalibration, MidstrokeFeatures,
 };
 use crate::params::HaltereParams;
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_finite, check_positive, BodyFrd, FieldError};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -43,18 +43,8 @@ impl ErrorMapSpec {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.params.validate()?;
         self.window.validate()?;
-        if !self.roll.is_finite() {
-            return Err(FieldError::new(
-                "roll",
-                format!("must be finite, got {}", self.roll),
-            ));
-        }
-        if !(self.max_rate.is_finite() && self.max_rate > 0.0) {
-            return Err(FieldError::new(
-                "max_rate",
-                format!("must be finite and > 0, got {}", self.max_rate),
-            ));
-        }
+        check_finite("roll", self.roll)?;
+        check_positive("max_rate", self.max_rate)?;
         if self.points < 2 {
             return Err(FieldError::new(
                 "points",

@@ -1,6 +1,6 @@
 //! Typed, validated parameters of the haltere model.
 
-use haltere_frames::{hz_to_rad_s, FieldError};
+use haltere_frames::{check_non_negative, check_positive, hz_to_rad_s, FieldError};
 use serde::{Deserialize, Serialize};
 
 /// Which equation of motion to integrate.
@@ -146,16 +146,11 @@ impl HaltereParams {
     /// The step must satisfy `fastest_rate · dt ≤ 1`: RK4 is stable to 2.8 on
     /// both axes, and at 1 its per-step amplitude error is below 1 % (ωdt)⁶/144.
     pub fn validate(&self) -> Result<(), FieldError> {
-        positive_finite("beat_freq_hz", self.beat_freq_hz)?;
-        positive_finite("natural_freq_hz", self.natural_freq_hz)?;
-        positive_finite("stroke_amplitude", self.stroke_amplitude)?;
-        positive_finite("dt", self.dt)?;
-        if !self.damping_ratio.is_finite() || self.damping_ratio < 0.0 {
-            return Err(FieldError::new(
-                "damping_ratio",
-                format!("must be finite and ≥ 0, got {}", self.damping_ratio),
-            ));
-        }
+        check_positive("beat_freq_hz", self.beat_freq_hz)?;
+        check_positive("natural_freq_hz", self.natural_freq_hz)?;
+        check_positive("stroke_amplitude", self.stroke_amplitude)?;
+        check_positive("dt", self.dt)?;
+        check_non_negative("damping_ratio", self.damping_ratio)?;
         if !(self.setback_alpha.is_finite()
             && self.setback_alpha > 0.0
             && self.setback_alpha < std::f64::consts::FRAC_PI_2)
@@ -187,17 +182,6 @@ impl HaltereParams {
     /// Returns `self` if valid.
     pub fn validated(self) -> Result<Self, FieldError> {
         self.validate().map(|()| self)
-    }
-}
-
-fn positive_finite(field: &'static str, v: f64) -> Result<(), FieldError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(FieldError::new(
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
     }
 }
 

@@ -33,7 +33,7 @@
 
 use crate::integrator::{HalterePair, HaltereState};
 use crate::params::HaltereParams;
-use haltere_frames::{BodyFrd, BodyRates, FieldError};
+use haltere_frames::{check_positive, BodyFrd, BodyRates, FieldError};
 use std::f64::consts::TAU;
 
 /// One rate sample: sim time (ns) and the body rate (FRD, rad/s).
@@ -65,12 +65,7 @@ impl Default for StreamParams {
 
 impl StreamParams {
     pub fn validate(&self) -> Result<(), FieldError> {
-        if !(self.max_interp_gap.is_finite() && self.max_interp_gap > 0.0) {
-            return Err(FieldError::new(
-                "max_interp_gap",
-                format!("must be finite and > 0 s, got {}", self.max_interp_gap),
-            ));
-        }
+        check_positive("max_interp_gap", self.max_interp_gap)?;
         if !(self.reset_gap.is_finite() && self.reset_gap >= self.max_interp_gap) {
             return Err(FieldError::new(
                 "reset_gap",

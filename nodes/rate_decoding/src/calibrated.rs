@@ -76,8 +76,8 @@
 use crate::calibration::{drive_side, drive_side_lanes, peak_tension_per_rate};
 use crate::decoder::{AfferentStep, SideDecoder, SideEstimate, SideSample, YawSign};
 use haltere_frames::haltere::HaltereRates;
-use haltere_frames::FieldError;
 use haltere_frames::Side;
+use haltere_frames::{check_non_negative, check_positive, FieldError};
 use haltere_sensing::campaniform::{CampaniformParams, TensionPolarity};
 use haltere_sensing::midstroke::AveragingWindow;
 use haltere_sensing::{HaltereParams, StrokeForm};
@@ -482,9 +482,7 @@ pub struct CalibratedTables {
 impl CalibratedTables {
     pub fn validate(&self) -> Result<(), FieldError> {
         self.haltere.validate()?;
-        if !(self.timing_scale.is_finite() && self.timing_scale >= 0.0) {
-            return Err(FieldError::new("timing_scale", "must be finite and ≥ 0"));
-        }
+        check_non_negative("timing_scale", self.timing_scale)?;
         for s in &self.sides {
             s.validate()?;
         }
@@ -707,15 +705,9 @@ impl CalibratedSpec {
         if self.omega2_nodes == 0 {
             return Err(FieldError::new("omega2_nodes", "must be at least 1"));
         }
-        if !(self.range.is_finite() && self.range > 0.0) {
-            return Err(FieldError::new("range", "must be finite and > 0"));
-        }
-        if !(self.stretch.is_finite() && self.stretch >= 0.0) {
-            return Err(FieldError::new("stretch", "must be finite and ≥ 0"));
-        }
-        if !(self.timing_weight.is_finite() && self.timing_weight >= 0.0) {
-            return Err(FieldError::new("timing_weight", "must be finite and ≥ 0"));
-        }
+        check_positive("range", self.range)?;
+        check_non_negative("stretch", self.stretch)?;
+        check_non_negative("timing_weight", self.timing_weight)?;
         Ok(())
     }
 }

@@ -38,7 +38,7 @@ use crate::decoder::{
 };
 use crate::reference::{DemodCalibration, DemodSideDecoder, MidstrokeSideDecoder};
 use haltere_frames::haltere::HaltereRates;
-use haltere_frames::{FieldError, Side};
+use haltere_frames::{check_non_negative, FieldError, Side};
 use haltere_sensing::batch::{HaltereLanes, LaneRates};
 use haltere_sensing::campaniform::{CampaniformField, CampaniformParams};
 use haltere_sensing::dynamics::FrameRates;
@@ -543,12 +543,7 @@ pub fn build_decoder(
         }
     }
     if let Some(tau) = muscle_tau {
-        if !(tau.is_finite() && tau >= 0.0) {
-            return Err(FieldError::new(
-                "muscle_tau",
-                format!("must be finite and ≥ 0 s, got {tau}"),
-            ));
-        }
+        check_non_negative("muscle_tau", tau)?;
     }
     Ok(match cal {
         Calibration::Campaniform(c) => Box::new(Bilateral::new(

@@ -10,7 +10,7 @@
 //! changes no estimate.
 
 use crate::decoder::{AfferentStep, CycleEstimate, DecoderStats, RateDecoder, SideSample};
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_positive, BodyFrd, FieldError};
 use haltere_sensing::campaniform::{CampaniformPair, CampaniformParams};
 use haltere_sensing::{BodyRates, HalterePair, HaltereParams};
 use nalgebra::Vector3;
@@ -198,12 +198,7 @@ pub fn run(
     duration: f64,
     record_steps: bool,
 ) -> Result<Run, FieldError> {
-    if !(duration.is_finite() && duration > 0.0) {
-        return Err(FieldError::new(
-            "duration",
-            format!("must be finite and > 0 s, got {duration}"),
-        ));
-    }
+    check_positive("duration", duration)?;
     let mut chain = Chain::new(params, field, decoder)?;
     let dt = params.dt;
     let n = (duration / dt).round() as u64;

@@ -41,7 +41,7 @@ use std::collections::BTreeMap;
 
 use std::sync::{Arc, Mutex, OnceLock};
 
-use haltere_frames::{BodyFrd, FieldError};
+use haltere_frames::{check_finite, BodyFrd, FieldError};
 use haltere_msgs::stamp_guard::{StampGuard, StampRejected};
 use haltere_msgs::validate::check_stamp;
 use haltere_msgs::{
@@ -112,12 +112,7 @@ impl DecodingParams {
         if self.frame_id.trim().is_empty() {
             return Err(FieldError::new("frame_id", "must not be empty (REP-145)"));
         }
-        if !self.angular_velocity_variance.is_finite() {
-            return Err(FieldError::new(
-                "angular_velocity_variance",
-                "must be finite",
-            ));
-        }
+        check_finite("angular_velocity_variance", self.angular_velocity_variance)?;
         Mounting::from_rpy(self.mounting_rpy)?;
         Ok(())
     }

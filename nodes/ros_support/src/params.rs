@@ -45,8 +45,11 @@ use tokio::sync::watch;
 pub const USE_SIM_TIME: &str = "use_sim_time";
 
 /// A parameter value that failed validation: the dotted name and why (the
-/// workspace's one field error, re-exported for the nodes).
-pub use haltere_frames::FieldError;
+/// workspace's one field error, re-exported for the nodes), and the
+/// "finite and in range" checks that make one.
+pub use haltere_frames::{
+    check_finite, check_non_negative, check_positive, check_range, FieldError,
+};
 
 /// How a node reports a refused parameter, at start-up and to a
 /// `set_parameters` caller: `invalid parameter 'haltere.dt': must be > 0`.
