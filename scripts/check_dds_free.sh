@@ -3,7 +3,7 @@
 # in the normal dependency tree of a library package. Run by .ci/run.
 set -euo pipefail
 
-LIBRARIES=(haltere_frames haltere_sensing rate_decoding fly_plant behaviour flight_control flight_sim)
+LIBRARIES=(haltere_frames haltere_sensing rate_decoding fly_plant behaviour flight_control flight_sim haltere_sros2)
 FORBIDDEN=(ros2-client rustdds tokio)
 
 usage() {
