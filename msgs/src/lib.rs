@@ -43,6 +43,7 @@ pub mod stamp_guard;
 pub mod std_msgs;
 pub mod std_srvs;
 pub mod tf2_msgs;
+pub mod topics;
 pub mod validate;
 pub mod visualization_msgs;
 
