@@ -18,6 +18,7 @@ use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher}
 use crate::cdr::{from_cdr, with_msg_type};
 use crate::writer::BagError;
 use crate::{read_bag, MsgType};
+use haltere_msgs::topics;
 
 /// What to play.
 #[derive(Debug, Clone)]
@@ -134,7 +135,7 @@ pub async fn play(
     let clock = if opts.clock {
         Some(publisher(
             &mut node,
-            "/clock",
+            topics::CLOCK.name,
             MsgType::Clock,
             &haltere_ros::qos::clock_publisher(),
         )?)

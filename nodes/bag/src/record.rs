@@ -39,6 +39,7 @@ use crate::cdr::{to_cdr, with_msg_type};
 use crate::metadata::Qos;
 use crate::writer::{BagError, BagSummary, BagWriter, WriteSettings};
 use crate::MsgType;
+use haltere_msgs::topics;
 
 /// Default of [`RecordOptions::flush_interval`]: how often the open chunk
 /// is closed and written out while recording.
@@ -49,40 +50,40 @@ pub const FSYNC_PERIOD: Duration = Duration::from_secs(1);
 
 /// The gyro topics recorded by default.
 pub const DEFAULT_TOPICS: [&str; 4] = [
-    "/fly/imu/truth",
-    "/haltere/imu",
-    "/haltere/left/afferents",
-    "/haltere/right/afferents",
+    topics::FLY_IMU_TRUTH.name,
+    topics::HALTERE_IMU.name,
+    topics::HALTERE_LEFT_AFFERENTS.name,
+    topics::HALTERE_RIGHT_AFFERENTS.name,
 ];
 
 /// Every default topic of the flight graph (the topic table of
 /// `docs/lockstep.md`, plus `/diagnostics` and the haltere state topics),
 /// each of the type [`MsgType::of_known_topic`] gives.
 pub const GRAPH_TOPICS: [&str; 19] = [
-    "/clock",
-    "/fly/imu/truth",
-    "/fly/odom",
-    "/tf",
-    "/fly/state",
-    "/haltere/left/afferents",
-    "/haltere/right/afferents",
-    "/haltere/left/state",
-    "/haltere/right/state",
-    "/haltere/imu",
-    "/haltere/rate_cycle",
-    "/diagnostics",
-    "/fly/cmd_vel",
-    "/fly/nav_command",
-    "/fly/control_debug",
-    "/fly/wrench",
-    "/arena/markers",
-    "/lockstep/haltere_sensing",
-    "/lockstep/rate_decoding",
+    topics::CLOCK.name,
+    topics::FLY_IMU_TRUTH.name,
+    topics::FLY_ODOM.name,
+    topics::TF.name,
+    topics::FLY_STATE.name,
+    topics::HALTERE_LEFT_AFFERENTS.name,
+    topics::HALTERE_RIGHT_AFFERENTS.name,
+    topics::HALTERE_LEFT_STATE.name,
+    topics::HALTERE_RIGHT_STATE.name,
+    topics::HALTERE_IMU.name,
+    topics::HALTERE_RATE_CYCLE.name,
+    topics::DIAGNOSTICS.name,
+    topics::FLY_CMD_VEL.name,
+    topics::FLY_NAV_COMMAND.name,
+    topics::FLY_CONTROL_DEBUG.name,
+    topics::FLY_WRENCH.name,
+    topics::ARENA_MARKERS.name,
+    topics::LOCKSTEP_HALTERE_SENSING.name,
+    topics::LOCKSTEP_RATE_DECODING.name,
 ];
 
 /// Topics published once, reliable and transient-local (latched), recorded
 /// with a reliable transient-local subscription.
-pub const LATCHED_TOPICS: [&str; 1] = ["/arena/markers"];
+pub const LATCHED_TOPICS: [&str; 1] = [topics::ARENA_MARKERS.name];
 
 /// What to record.
 #[derive(Debug, Clone)]

@@ -18,6 +18,7 @@
 //! project's own types the files in `msgs/msg/`. `haltere_msgs`' tests check
 //! them against the Kilted files and the structs.
 
+use haltere_msgs::topics;
 use haltere_msgs::RosType;
 
 /// A message type that can be recorded and played: one of the `haltere_msgs`
@@ -97,30 +98,10 @@ impl MsgType {
         MsgType::ALL.into_iter().find(|t| t.ros_name() == full)
     }
 
-    /// The type of a default topic of the flight graph (the topic table of
-    /// `docs/lockstep.md`, plus `/diagnostics` and the haltere state
-    /// topics), if it is one.
+    /// The type of a default topic of the flight graph (declared in
+    /// [`haltere_msgs::topics`]), if it is one.
     pub fn of_known_topic(topic: &str) -> Option<MsgType> {
-        Some(match topic {
-            "/fly/imu/truth" | "/haltere/imu" => MsgType::Imu,
-            "/haltere/left/afferents" | "/haltere/right/afferents" => MsgType::HaltereAfferents,
-            "/haltere/left/state" | "/haltere/right/state" => MsgType::HaltereState,
-            "/haltere/rate_cycle" => MsgType::HaltereRateCycle,
-            "/clock" => MsgType::Clock,
-            "/fly/odom" => MsgType::Odometry,
-            "/tf" => MsgType::TFMessage,
-            "/fly/state" => MsgType::DiagnosticStatus,
-            "/diagnostics" => MsgType::DiagnosticArray,
-            "/fly/cmd_vel" => MsgType::Twist,
-            "/fly/nav_command" => MsgType::NavCommand,
-            "/fly/control_debug" => MsgType::ControlDebug,
-            "/fly/wrench" => MsgType::WrenchStamped,
-            "/arena/markers" => MsgType::MarkerArray,
-            "/lockstep/haltere_sensing" | "/lockstep/rate_decoding" | "/lockstep/collector" => {
-                MsgType::LockstepProgress
-            }
-            _ => return None,
-        })
+        topics::by_name(topic).and_then(|t| MsgType::from_ros_name(&t.ros_type_name()))
     }
 
     /// The type's `.msg` text ([`RosType::DEFINITION`] of its mirror).

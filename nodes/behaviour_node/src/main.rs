@@ -30,6 +30,7 @@ use std::time::Duration;
 use behaviour::stage::{BehaviourStage, BehaviourStageParams};
 use behaviour::{BehaviourParams, GeneratorParams, Scenario};
 use futures::StreamExt;
+use haltere_msgs::topics;
 use haltere_msgs::{NavCommand, Odometry, Twist};
 use haltere_ros::clock::ClockJumps;
 use haltere_ros::log::publish_logged;
@@ -134,10 +135,11 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let lockstep = params.lockstep;
     let mut stage = params.build().map_err(|e| StartError::Ros(e.to_string()))?;
     let (odom_sub, odom_topic) =
-        ros.subscription::<Odometry>("/fly/odom", &qos::loop_subscription(lockstep))?;
+        ros.subscription::<Odometry>(topics::FLY_ODOM.name, &qos::loop_subscription(lockstep))?;
     let out_qos = qos::loop_publisher(lockstep);
-    let (twist_pub, twist_topic) = ros.publisher::<Twist>("/fly/cmd_vel", &out_qos)?;
-    let (nav_pub, nav_topic) = ros.publisher::<NavCommand>("/fly/nav_command", &out_qos)?;
+    let (twist_pub, twist_topic) = ros.publisher::<Twist>(topics::FLY_CMD_VEL.name, &out_qos)?;
+    let (nav_pub, nav_topic) =
+        ros.publisher::<NavCommand>(topics::FLY_NAV_COMMAND.name, &out_qos)?;
     ros.log.info(format!(
         "scenario {:?} ({} cylinders); answering {odom_topic} on {twist_topic} and {nav_topic}{}",
         stage.scenario().name,

@@ -26,6 +26,7 @@
 
 use std::collections::BTreeMap;
 
+use haltere_msgs::topics;
 use haltere_msgs::{
     ControlDebug, Imu, LockstepProgress, NavCommand, Odometry, Twist, WrenchStamped,
 };
@@ -80,12 +81,12 @@ pub struct Topics {
 impl Default for Topics {
     fn default() -> Self {
         Self {
-            odom: "/fly/odom".into(),
-            twist: "/fly/cmd_vel".into(),
-            nav: "/fly/nav_command".into(),
-            rate: "/haltere/imu".into(),
-            sensing: "/lockstep/haltere_sensing".into(),
-            decoding: "/lockstep/rate_decoding".into(),
+            odom: topics::FLY_ODOM.name.into(),
+            twist: topics::FLY_CMD_VEL.name.into(),
+            nav: topics::FLY_NAV_COMMAND.name.into(),
+            rate: topics::HALTERE_IMU.name.into(),
+            sensing: topics::LOCKSTEP_HALTERE_SENSING.name.into(),
+            decoding: topics::LOCKSTEP_RATE_DECODING.name.into(),
         }
     }
 }

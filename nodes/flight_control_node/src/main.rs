@@ -55,6 +55,7 @@ use std::time::{Duration, Instant};
 use flight_control::runtime::{ControlRuntime, Input, Output, RateFeedback, Topics};
 use futures::stream::LocalBoxStream;
 use futures::StreamExt;
+use haltere_msgs::topics;
 use haltere_msgs::{
     ControlDebug, Imu, LockstepProgress, NavCommand, Odometry, Twist, WrenchStamped,
 };
@@ -91,21 +92,21 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let lockstep = params.lockstep;
     let in_qos = qos::loop_subscription(lockstep);
     let out_qos = qos::loop_publisher(lockstep);
-    let (odom_sub, odom) = ros.subscription::<Odometry>("/fly/odom", &in_qos)?;
+    let (odom_sub, odom) = ros.subscription::<Odometry>(topics::FLY_ODOM.name, &in_qos)?;
     // In lockstep behind the behaviour node the NavCommand of each step is
     // always fresh and wins over a Twist, so /fly/cmd_vel is not read there
     // (one delivery a step less).
     let reads_twist = !(lockstep && params.lockstep_wait_for_command);
     let (twist_sub, twist) = if reads_twist {
-        let (s, t) = ros.subscription::<Twist>("/fly/cmd_vel", &in_qos)?;
+        let (s, t) = ros.subscription::<Twist>(topics::FLY_CMD_VEL.name, &in_qos)?;
         (Some(s), t)
     } else {
-        (None, ros.topic_name("/fly/cmd_vel"))
+        (None, ros.topic_name(topics::FLY_CMD_VEL.name))
     };
-    let (nav_sub, nav) = ros.subscription::<NavCommand>("/fly/nav_command", &in_qos)?;
+    let (nav_sub, nav) = ros.subscription::<NavCommand>(topics::FLY_NAV_COMMAND.name, &in_qos)?;
     let rate_default = match params.rate_feedback {
-        RateFeedback::Haltere | RateFeedback::None => "/haltere/imu",
-        RateFeedback::Truth => "/fly/imu/truth",
+        RateFeedback::Haltere | RateFeedback::None => topics::HALTERE_IMU.name,
+        RateFeedback::Truth => topics::FLY_IMU_TRUTH.name,
     };
     let rate_sub = match params.rate_feedback {
         RateFeedback::None => None,
@@ -116,8 +117,8 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let (sensing_sub, decoding_sub) = if waits {
         let q = qos::lockstep_subscription();
         (
-            Some(ros.subscription::<LockstepProgress>("/lockstep/haltere_sensing", &q)?),
-            Some(ros.subscription::<LockstepProgress>("/lockstep/rate_decoding", &q)?),
+            Some(ros.subscription::<LockstepProgress>(topics::LOCKSTEP_HALTERE_SENSING.name, &q)?),
+            Some(ros.subscription::<LockstepProgress>(topics::LOCKSTEP_RATE_DECODING.name, &q)?),
         )
     } else {
         (None, None)
@@ -127,11 +128,12 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
         twist,
         nav,
         rate,
-        sensing: ros.topic_name("/lockstep/haltere_sensing"),
-        decoding: ros.topic_name("/lockstep/rate_decoding"),
+        sensing: ros.topic_name(topics::LOCKSTEP_HALTERE_SENSING.name),
+        decoding: ros.topic_name(topics::LOCKSTEP_RATE_DECODING.name),
     };
-    let (debug_pub, _) = ros.publisher::<ControlDebug>("/fly/control_debug", &out_qos)?;
-    let (wrench_pub, wrench_topic) = ros.publisher::<WrenchStamped>("/fly/wrench", &out_qos)?;
+    let (debug_pub, _) = ros.publisher::<ControlDebug>(topics::FLY_CONTROL_DEBUG.name, &out_qos)?;
+    let (wrench_pub, wrench_topic) =
+        ros.publisher::<WrenchStamped>(topics::FLY_WRENCH.name, &out_qos)?;
     let stage = params.build().map_err(|e| StartError::Ros(e.to_string()))?;
     ros.log.info(format!(
         "{}; rate feedback {:?}{}; allocation {:?}; stepping on {} with {} / {}, publishing {wrench_topic}",

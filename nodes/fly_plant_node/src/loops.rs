@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use fly_plant::runtime::{Action, FreeRun, Lockstep, Reply};
 use futures::StreamExt;
 use haltere_msgs::std_srvs::{SetBoolResponse, TriggerResponse};
+use haltere_msgs::topics;
 use haltere_msgs::LockstepProgress;
 use haltere_ros::node::StartError;
 use haltere_ros::shutdown::Signal;
@@ -13,7 +14,7 @@ use haltere_ros::{RateLimited, RosNode};
 use ros2_client::Subscription;
 
 use crate::outputs::Outputs;
-use crate::{Inputs, PlantNodeParams, COLLECTOR_TOPIC, DECODING_TOPIC};
+use crate::{Inputs, PlantNodeParams};
 
 type Shutdown<'a> = std::pin::Pin<&'a mut (dyn std::future::Future<Output = Signal> + Send)>;
 
@@ -42,13 +43,13 @@ pub async fn lockstep_run(
                 m.on_wake(Instant::now()).map_err(StartError::PeerTimeout)?
             }
             item = wrenches.next() => match item {
-                None => return Err(ended("/fly/wrench")),
+                None => return Err(ended(topics::FLY_WRENCH.name)),
                 Some(Ok((w, _))) => m.on_wrench(w, Instant::now()),
                 Some(Err(e)) => m.on_malformed_wrench(format!("{e:?}")),
             },
             Some(item) = signals.next() => match item {
                 Ok(_) => m.on_collector(Instant::now()),
-                Err(e) => { ros.log.warn(format!("malformed {COLLECTOR_TOPIC} rejected: {e}")); continue; }
+                Err(e) => { ros.log.warn(format!("malformed {} rejected: {e}", topics::LOCKSTEP_COLLECTOR.name)); continue; }
             },
             Some(Ok((id, _))) = resets.next() => {
                 let _ = inputs.reset.async_send_response(id, trigger(Lockstep::refuse("reset"))).await;
@@ -93,7 +94,7 @@ pub async fn free_run(
             }
             _ = tokio::time::sleep_until(m.wake_at().into()) => m.on_wake(Instant::now()),
             item = wrenches.next() => match item {
-                None => return Err(ended("/fly/wrench")),
+                None => return Err(ended(topics::FLY_WRENCH.name)),
                 Some(Ok((w, _))) => m.on_wrench(w, Instant::now()),
                 Some(Err(e)) => m.on_malformed_wrench(format!("{e:?}")),
             },
@@ -101,7 +102,7 @@ pub async fn free_run(
                 // The decoder's "ready": nothing decoded yet.
                 Ok(p) if p.inputs == 0 && p.outputs == 0 => m.on_decoder_ready(Instant::now()),
                 Ok(_) => continue,
-                Err(e) => { ros.log.warn(format!("malformed {DECODING_TOPIC} rejected: {e}")); continue; }
+                Err(e) => { ros.log.warn(format!("malformed {} rejected: {e}", topics::LOCKSTEP_RATE_DECODING.name)); continue; }
             },
             Some(req) = resets.next() => match req {
                 Ok((id, _)) => {

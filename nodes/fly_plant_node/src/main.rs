@@ -60,6 +60,7 @@ use std::time::Instant;
 
 use fly_plant::runtime::{FreeRun, Lockstep, Mode};
 use haltere_msgs::std_srvs::{SetBool, Trigger};
+use haltere_msgs::topics;
 use haltere_msgs::{
     Clock, DiagnosticStatus, Imu, LockstepProgress, MarkerArray, Odometry, TFMessage, WrenchStamped,
 };
@@ -76,11 +77,6 @@ const ABOUT: &str =
     "fly_plant: the 6DOF fly of dissertation Ch. 5 in its arena. It owns sim time: \
 publishes /clock, /fly/imu/truth, /fly/odom, /fly/state, /tf and /arena/markers, and steps on \
 /fly/wrench, in lockstep (mode:=lockstep) or paced at real_time_factor (mode:=free_run).";
-
-/// The topic of the collector's start signal.
-pub(crate) const COLLECTOR_TOPIC: &str = "/lockstep/collector";
-/// The topic of the rate decoder's progress ("ready": stamped 0, no inputs).
-pub(crate) const DECODING_TOPIC: &str = "/lockstep/rate_decoding";
 
 /// The plant's inputs besides the wrench.
 pub(crate) struct Inputs {
@@ -99,20 +95,28 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let stage = params.build().map_err(|e| StartError::Ros(e.to_string()))?;
 
     let loop_qos = qos::loop_publisher(lockstep);
-    let (wrench, wrench_topic) =
-        ros.subscription::<WrenchStamped>("/fly/wrench", &qos::loop_subscription(lockstep))?;
+    let (wrench, wrench_topic) = ros.subscription::<WrenchStamped>(
+        topics::FLY_WRENCH.name,
+        &qos::loop_subscription(lockstep),
+    )?;
     let mut out = Outputs {
-        clock: ros.publisher::<Clock>("/clock", &qos::clock_publisher())?.0,
-        imu: ros.publisher::<Imu>("/fly/imu/truth", &loop_qos)?.0,
-        odom: ros.publisher::<Odometry>("/fly/odom", &loop_qos)?.0,
+        clock: ros
+            .publisher::<Clock>(topics::CLOCK.name, &qos::clock_publisher())?
+            .0,
+        imu: ros
+            .publisher::<Imu>(topics::FLY_IMU_TRUTH.name, &loop_qos)?
+            .0,
+        odom: ros
+            .publisher::<Odometry>(topics::FLY_ODOM.name, &loop_qos)?
+            .0,
         state: ros
-            .publisher::<DiagnosticStatus>("/fly/state", &loop_qos)?
+            .publisher::<DiagnosticStatus>(topics::FLY_STATE.name, &loop_qos)?
             .0,
         tf: ros
-            .publisher::<TFMessage>("/tf", &qos::sensor_publisher())?
+            .publisher::<TFMessage>(topics::TF.name, &qos::sensor_publisher())?
             .0,
         markers: ros
-            .publisher::<MarkerArray>("/arena/markers", &qos::latched_publisher())?
+            .publisher::<MarkerArray>(topics::ARENA_MARKERS.name, &qos::latched_publisher())?
             .0,
         log: publish_limit(),
         name: ros
@@ -124,8 +128,10 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let (reset, reset_name) = ros.private_server::<Trigger>("reset")?;
     let (pause, pause_name) = ros.private_server::<SetBool>("pause")?;
     let progress_topic = match lockstep {
-        true if params.lockstep.wait_for_collector => Some(COLLECTOR_TOPIC),
-        false if params.start.barrier && params.start.wait_for_decoder => Some(DECODING_TOPIC),
+        true if params.lockstep.wait_for_collector => Some(topics::LOCKSTEP_COLLECTOR.name),
+        false if params.start.barrier && params.start.wait_for_decoder => {
+            Some(topics::LOCKSTEP_RATE_DECODING.name)
+        }
         _ => None,
     };
     let progress = match progress_topic {
@@ -156,7 +162,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let shutdown = shutdown_signal().map_err(|e| StartError::Ros(format!("signals: {e}")))?;
     let mut shutdown = Box::pin(shutdown);
     let end = if lockstep {
-        let collector = ros.topic_name(COLLECTOR_TOPIC);
+        let collector = ros.topic_name(topics::LOCKSTEP_COLLECTOR.name);
         let (m, first) = Lockstep::new(
             stage,
             params.lockstep,

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use fly_plant::runtime::{arena_markers, Action, Level, Log};
 use fly_plant::stage::{PlantStage, PlantStatus};
+use haltere_msgs::topics;
 use haltere_msgs::{
     Clock, DiagnosticStatus, Imu, MarkerArray, Odometry, TFMessage, Time, TransformStamped,
 };
@@ -68,16 +69,23 @@ impl Outputs {
             let m = Clock {
                 clock: Time::from_nanos(stage.time_ns()).unwrap_or_default(),
             };
-            publish_logged(&self.clock, m, &mut self.log, log, "/clock").await;
+            publish_logged(&self.clock, m, &mut self.log, log, topics::CLOCK.name).await;
         }
-        publish_logged(&self.imu, stage.imu(), &mut self.log, log, "/fly/imu/truth").await;
+        publish_logged(
+            &self.imu,
+            stage.imu(),
+            &mut self.log,
+            log,
+            topics::FLY_IMU_TRUTH.name,
+        )
+        .await;
         let odom = stage.odometry();
-        publish_logged(&self.odom, odom, &mut self.log, log, "/fly/odom").await;
+        publish_logged(&self.odom, odom, &mut self.log, log, topics::FLY_ODOM.name).await;
     }
 
     async fn state(&mut self, status: &PlantStatus, log: &Logger) {
         let m = status.to_diagnostic(&self.name);
-        publish_logged(&self.state, m, &mut self.log, log, "/fly/state").await;
+        publish_logged(&self.state, m, &mut self.log, log, topics::FLY_STATE.name).await;
     }
 
     async fn tf(&mut self, stage: &PlantStage, log: &Logger) {
@@ -90,12 +98,26 @@ impl Outputs {
             &s.position_ned_m,
             &s.attitude,
         );
-        publish_logged(&self.tf, TFMessage::single(t), &mut self.log, log, "/tf").await;
+        publish_logged(
+            &self.tf,
+            TFMessage::single(t),
+            &mut self.log,
+            log,
+            topics::TF.name,
+        )
+        .await;
     }
 
     async fn markers(&mut self, stage: &PlantStage, log: &Logger) {
         let m = arena_markers(stage.scenario(), &stage.params().world_frame);
-        publish_logged(&self.markers, m, &mut self.log, log, "/arena/markers").await;
+        publish_logged(
+            &self.markers,
+            m,
+            &mut self.log,
+            log,
+            topics::ARENA_MARKERS.name,
+        )
+        .await;
     }
 }
 

@@ -38,6 +38,7 @@
 use std::time::Duration;
 
 use futures::StreamExt;
+use haltere_msgs::topics;
 use haltere_msgs::{HaltereAfferents, HaltereState as StateMsg, Header, Imu, LockstepProgress};
 use haltere_ros::clock::ClockJumps;
 use haltere_ros::log::publish_logged;
@@ -132,17 +133,21 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     let mut ros = RosNode::<SensingNodeParams>::start("haltere_sensing", args)?;
     let mut params = ros.params.get();
     let lockstep = params.lockstep;
-    let (imu_sub, imu_topic) =
-        ros.subscription::<Imu>("/fly/imu/truth", &qos::loop_subscription(lockstep))?;
+    let (imu_sub, imu_topic) = ros.subscription::<Imu>(
+        topics::FLY_IMU_TRUTH.name,
+        &qos::loop_subscription(lockstep),
+    )?;
     let out_qos = qos::loop_publisher(lockstep);
-    let (pub_right, _) = ros.publisher::<HaltereAfferents>("/haltere/right/afferents", &out_qos)?;
-    let (pub_left, _) = ros.publisher::<HaltereAfferents>("/haltere/left/afferents", &out_qos)?;
+    let (pub_right, _) =
+        ros.publisher::<HaltereAfferents>(topics::HALTERE_RIGHT_AFFERENTS.name, &out_qos)?;
+    let (pub_left, _) =
+        ros.publisher::<HaltereAfferents>(topics::HALTERE_LEFT_AFFERENTS.name, &out_qos)?;
     let (state_right, _) =
-        ros.publisher::<StateMsg>("/haltere/right/state", &qos::sensor_publisher())?;
+        ros.publisher::<StateMsg>(topics::HALTERE_RIGHT_STATE.name, &qos::sensor_publisher())?;
     let (state_left, _) =
-        ros.publisher::<StateMsg>("/haltere/left/state", &qos::sensor_publisher())?;
+        ros.publisher::<StateMsg>(topics::HALTERE_LEFT_STATE.name, &qos::sensor_publisher())?;
     let progress = if lockstep {
-        Some(ros.publisher::<LockstepProgress>("/lockstep/haltere_sensing", &out_qos)?)
+        Some(ros.publisher::<LockstepProgress>(topics::LOCKSTEP_HALTERE_SENSING.name, &out_qos)?)
     } else {
         None
     };

@@ -64,6 +64,7 @@
 use std::time::Duration;
 
 use futures::StreamExt;
+use haltere_msgs::topics;
 use haltere_msgs::{
     DiagnosticArray, HaltereAfferents, HaltereRateCycle, Header, Imu, LockstepProgress, Time,
 };
@@ -229,19 +230,20 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
     };
     let out_qos = qos::loop_publisher(lockstep);
     let (sub_right, right_topic) =
-        ros.subscription::<HaltereAfferents>("/haltere/right/afferents", &in_qos)?;
+        ros.subscription::<HaltereAfferents>(topics::HALTERE_RIGHT_AFFERENTS.name, &in_qos)?;
     let (sub_left, left_topic) =
-        ros.subscription::<HaltereAfferents>("/haltere/left/afferents", &in_qos)?;
-    let (imu_pub, out_topic) = ros.publisher::<Imu>("/haltere/imu", &out_qos)?;
+        ros.subscription::<HaltereAfferents>(topics::HALTERE_LEFT_AFFERENTS.name, &in_qos)?;
+    let (imu_pub, out_topic) = ros.publisher::<Imu>(topics::HALTERE_IMU.name, &out_qos)?;
     let (cycle_pub, cycle_topic) =
-        ros.publisher::<HaltereRateCycle>("/haltere/rate_cycle", &out_qos)?;
+        ros.publisher::<HaltereRateCycle>(topics::HALTERE_RATE_CYCLE.name, &out_qos)?;
     let (diag_pub, _) =
-        ros.publisher::<DiagnosticArray>("/diagnostics", &qos::command_publisher())?;
+        ros.publisher::<DiagnosticArray>(topics::DIAGNOSTICS.name, &qos::command_publisher())?;
     // In free-run only the "ready" goes out (transient-local, so that a
     // plant waiting at its start barrier gets it however late it matches).
-    let progress = Some(
-        ros.publisher::<LockstepProgress>("/lockstep/rate_decoding", &qos::lockstep_publisher())?,
-    );
+    let progress = Some(ros.publisher::<LockstepProgress>(
+        topics::LOCKSTEP_RATE_DECODING.name,
+        &qos::lockstep_publisher(),
+    )?);
     ros.log.info(format!(
         "decoding {right_topic} + {left_topic} into {out_topic} and {cycle_topic}{}",
         match (&progress, lockstep) {
@@ -292,7 +294,7 @@ async fn run(args: haltere_ros::NodeArgs) -> Result<(), StartError> {
                     header: Header::new(ros.clock.now().unwrap_or_default(), ""),
                     status: vec![status],
                 };
-                publish_logged(&diag_pub, m, &mut diag_log, &ros.log, "/diagnostics").await;
+                publish_logged(&diag_pub, m, &mut diag_log, &ros.log, topics::DIAGNOSTICS.name).await;
                 continue;
             }
             sig = &mut shutdown => {

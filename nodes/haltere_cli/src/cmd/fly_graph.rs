@@ -44,6 +44,7 @@ use flight_sim::record::FlightRecorder;
 use flight_sim::{FeedbackMode, Flight, LoopParams, SimConfig};
 use fly_plant::stage::PlantStatus;
 use futures::{stream::select_all, StreamExt};
+use haltere_msgs::topics;
 use haltere_msgs::{
     ControlDebug, DiagnosticStatus, HaltereRateCycle, Header, Imu, LockstepProgress, NavCommand,
     Odometry, RosType, Time,
@@ -377,7 +378,7 @@ impl Collected {
         let before_end = t_end - 1;
         for (topic, have, want) in [
             (
-                "/fly/odom",
+                topics::FLY_ODOM.name,
                 distinct(
                     &mut self.odom.iter().map(|m| m.header.stamp.as_nanos()),
                     t_end,
@@ -385,12 +386,12 @@ impl Collected {
                 steps + 1,
             ),
             (
-                "/fly/state",
+                topics::FLY_STATE.name,
                 distinct(&mut self.status.iter().map(|s| s.t_ns), t_end),
                 steps + 1,
             ),
             (
-                "/fly/nav_command",
+                topics::FLY_NAV_COMMAND.name,
                 distinct(
                     &mut self.nav.iter().map(|m| m.header.stamp.as_nanos()),
                     before_end,
@@ -398,7 +399,7 @@ impl Collected {
                 steps,
             ),
             (
-                "/fly/control_debug",
+                topics::FLY_CONTROL_DEBUG.name,
                 distinct(
                     &mut self.debug.iter().map(|m| m.header.stamp.as_nanos()),
                     before_end,
@@ -526,9 +527,6 @@ where
     node.create_publisher::<T>(&t, None)
         .map_err(|e| anyhow!("publisher {topic}: {e:?}"))
 }
-
-/// The collector's start signal to the plant (`lockstep.wait_for_collector`).
-const COLLECTOR_TOPIC: &str = "/lockstep/collector";
 
 /// Runs the flight over the graph; returns it and the wall time, s.
 pub fn fly(
@@ -688,14 +686,14 @@ async fn run_graph(
             .map_err(|e| anyhow!("collector spinner: {e:?}"))?
             .spin(),
     );
-    let odom = subscribe::<Odometry>(&mut node, "/fly/odom")?;
-    let state = subscribe::<DiagnosticStatus>(&mut node, "/fly/state")?;
-    let nav = subscribe::<NavCommand>(&mut node, "/fly/nav_command")?;
-    let debug = subscribe::<ControlDebug>(&mut node, "/fly/control_debug")?;
-    let cycle = subscribe::<HaltereRateCycle>(&mut node, "/haltere/rate_cycle")?;
-    let sensing = subscribe::<LockstepProgress>(&mut node, "/lockstep/haltere_sensing")?;
-    let decoding = subscribe::<LockstepProgress>(&mut node, "/lockstep/rate_decoding")?;
-    let start_signal = publish::<LockstepProgress>(&mut node, COLLECTOR_TOPIC)?;
+    let odom = subscribe::<Odometry>(&mut node, topics::FLY_ODOM.name)?;
+    let state = subscribe::<DiagnosticStatus>(&mut node, topics::FLY_STATE.name)?;
+    let nav = subscribe::<NavCommand>(&mut node, topics::FLY_NAV_COMMAND.name)?;
+    let debug = subscribe::<ControlDebug>(&mut node, topics::FLY_CONTROL_DEBUG.name)?;
+    let cycle = subscribe::<HaltereRateCycle>(&mut node, topics::HALTERE_RATE_CYCLE.name)?;
+    let sensing = subscribe::<LockstepProgress>(&mut node, topics::LOCKSTEP_HALTERE_SENSING.name)?;
+    let decoding = subscribe::<LockstepProgress>(&mut node, topics::LOCKSTEP_RATE_DECODING.name)?;
+    let start_signal = publish::<LockstepProgress>(&mut node, topics::LOCKSTEP_COLLECTOR.name)?;
     let mut start_sent = false;
     fn lift<T, E: std::fmt::Debug>(
         r: Result<(T, ros2_client::MessageInfo), E>,
@@ -833,17 +831,23 @@ async fn run_graph(
     // Which collector readers never matched a writer (secured discovery
     // matches each pair of endpoints on its own).
     let unmatched: Vec<&str> = [
-        ("/fly/odom", odom.get_publisher_count(&node)),
-        ("/fly/state", state.get_publisher_count(&node)),
-        ("/fly/nav_command", nav.get_publisher_count(&node)),
-        ("/fly/control_debug", debug.get_publisher_count(&node)),
-        ("/haltere/rate_cycle", cycle.get_publisher_count(&node)),
+        (topics::FLY_ODOM.name, odom.get_publisher_count(&node)),
+        (topics::FLY_STATE.name, state.get_publisher_count(&node)),
+        (topics::FLY_NAV_COMMAND.name, nav.get_publisher_count(&node)),
         (
-            "/lockstep/haltere_sensing",
+            topics::FLY_CONTROL_DEBUG.name,
+            debug.get_publisher_count(&node),
+        ),
+        (
+            topics::HALTERE_RATE_CYCLE.name,
+            cycle.get_publisher_count(&node),
+        ),
+        (
+            topics::LOCKSTEP_HALTERE_SENSING.name,
             sensing.get_publisher_count(&node),
         ),
         (
-            "/lockstep/rate_decoding",
+            topics::LOCKSTEP_RATE_DECODING.name,
             decoding.get_publisher_count(&node),
         ),
     ]

@@ -42,6 +42,7 @@ use haltere_bag::MsgType;
 use tokio::sync::mpsc;
 
 use crate::output::{CliError, CliResult};
+use haltere_msgs::topics;
 
 /// The Foxglove WebSocket protocol's usual port (Foxglove's
 /// "Open connection" dialog proposes ws://localhost:8765).
@@ -53,22 +54,22 @@ pub const DEFAULT_BIND: &str = "127.0.0.1";
 /// The topics served by default: `/clock` and the viewer and loop topics of
 /// the fly graph, every one of a type with a known schema.
 pub const DEFAULT_TOPICS: [&str; 16] = [
-    "/clock",
-    "/tf",
-    "/arena/markers",
-    "/fly/odom",
-    "/fly/imu/truth",
-    "/haltere/imu",
-    "/fly/state",
-    "/diagnostics",
-    "/fly/cmd_vel",
-    "/fly/nav_command",
-    "/fly/control_debug",
-    "/fly/wrench",
-    "/haltere/left/afferents",
-    "/haltere/right/afferents",
-    "/haltere/left/state",
-    "/haltere/right/state",
+    topics::CLOCK.name,
+    topics::TF.name,
+    topics::ARENA_MARKERS.name,
+    topics::FLY_ODOM.name,
+    topics::FLY_IMU_TRUTH.name,
+    topics::HALTERE_IMU.name,
+    topics::FLY_STATE.name,
+    topics::DIAGNOSTICS.name,
+    topics::FLY_CMD_VEL.name,
+    topics::FLY_NAV_COMMAND.name,
+    topics::FLY_CONTROL_DEBUG.name,
+    topics::FLY_WRENCH.name,
+    topics::HALTERE_LEFT_AFFERENTS.name,
+    topics::HALTERE_RIGHT_AFFERENTS.name,
+    topics::HALTERE_LEFT_STATE.name,
+    topics::HALTERE_RIGHT_STATE.name,
 ];
 
 /// The prefix of the bridge's messages on stderr.
@@ -355,9 +356,16 @@ async fn forward(
     let (tx, mut rx) = mpsc::unbounded_channel::<CdrSample<usize>>();
     // /clock drives the log time even when it is not served.
     const CLOCK: usize = usize::MAX;
-    if !topics.iter().any(|(t, _, _)| t == "/clock") {
-        subscribe_cdr(WHO, &mut node, "/clock", MsgType::Clock, CLOCK, tx.clone())
-            .map_err(|e| e.to_string())?;
+    if !topics.iter().any(|(t, _, _)| t == topics::CLOCK.name) {
+        subscribe_cdr(
+            WHO,
+            &mut node,
+            topics::CLOCK.name,
+            MsgType::Clock,
+            CLOCK,
+            tx.clone(),
+        )
+        .map_err(|e| e.to_string())?;
     }
     for (i, (name, ty, _)) in topics.iter().enumerate() {
         subscribe_cdr(WHO, &mut node, name, *ty, i, tx.clone())
@@ -371,7 +379,10 @@ async fn forward(
             _ = &mut stop => break,
             m = rx.recv() => match m { Some(m) => m, None => break },
         };
-        let is_clock = m.key == CLOCK || topics.get(m.key).is_some_and(|(t, _, _)| t == "/clock");
+        let is_clock = m.key == CLOCK
+            || topics
+                .get(m.key)
+                .is_some_and(|(t, _, _)| t == topics::CLOCK.name);
         if is_clock {
             if let Ok(c) = haltere_bag::cdr::from_cdr::<haltere_msgs::Clock>(&m.cdr) {
                 let ns = c.clock.as_nanos().max(0) as u64;
