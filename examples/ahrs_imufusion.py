@@ -68,6 +68,8 @@ def parse_args(argv=None):
                    help="what the controller damps with (the AHRS reads /haltere/imu either way)")
     p.add_argument("--domain-id", type=int, default=200, help="ROS domain of the flights")
     p.add_argument("--haltere", default="target/release/haltere", help="the haltere binary")
+    p.add_argument("--config", default=None,
+                   help="simulation config YAML passed to `haltere fly --config` (e.g. a behaviour preset)")
     p.add_argument("--out", default="out/ahrs", help="output directory")
     p.add_argument("--gain", type=float, default=0.5, help="Fusion gain (its documented default)")
     p.add_argument("--acceleration-rejection", type=float, default=10.0,
@@ -143,6 +145,8 @@ def collect(seed, args, arena_dir):
            args.rate_feedback, "--out", str(arena_dir / "flight")]
     if args.duration is not None:
         cmd += ["--duration", str(args.duration)]
+    if args.config is not None:
+        cmd += ["--config", args.config]
     log = open(arena_dir / "haltere_fly.log", "w")
     fly = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
     t0 = time.monotonic()

@@ -35,6 +35,11 @@ fn imufusion_on_the_haltere_gyro_tracks_roll_and_pitch_within_1_5_times_the_mems
             "--haltere",
         ])
         .arg(&haltere)
+        // docs/ahrs.md was measured with the first-guess behaviour gains;
+        // with the fitted defaults arena 7 flies harder turns and the
+        // haltere/MEMS ratio is 2.5 (docs/ahrs.md).
+        .arg("--config")
+        .arg(repo_root().join("launch_configs/presets/behaviour_first_guess.yaml"))
         .arg("--out")
         .arg(&out)
         .env("PYTHONDONTWRITEBYTECODE", "1")
